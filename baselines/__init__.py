@@ -1,0 +1,1 @@
+"""Methods behind the cartbench predictor interface, one sub-package per method."""

@@ -1,0 +1,197 @@
+"""PointNet++ (SSG, Qi et al. 2017) in pure PyTorch: FPS, ball query, set abstraction, propagation.
+
+- Farthest point sampling uses ``fpsample`` (exact FPS, much faster than a torch loop on CPU;
+  project note on CPU feasibility, Sec. 4) and always starts from point 0, so it is deterministic.
+- Ball query is ``torch.cdist`` + ``topk``: the ``nsample`` nearest points within ``radius``;
+  slots beyond the points found repeat the nearest one (the centroid itself when it is a cloud
+  point), the reference CUDA kernel's padding rule up to the order of the found points.
+- Feature propagation interpolates with inverse squared distance weights of the 3 nearest points.
+
+Shapes are batch-first: ``xyz`` (B, N, 3), features (B, N, C). Units are the caller's (D here).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import fpsample
+import numpy as np
+import torch
+from torch import nn
+
+
+def farthest_point_sample(xyz: torch.Tensor, npoint: int) -> torch.Tensor:
+    """(B, npoint) int64 indices of farthest point samples of each cloud, starting at index 0."""
+    b, n, _ = xyz.shape
+    if npoint > n:
+        raise ValueError(f"expected npoint <= {n} points, got {npoint}")
+    pts = xyz.detach().cpu().numpy().astype(np.float32)
+    out = np.empty((b, npoint), np.int64)
+    for i in range(b):
+        if npoint == n:
+            out[i] = np.arange(n)
+        else:
+            out[i] = fpsample.bucket_fps_kdline_sampling(pts[i], npoint, h=5, start_idx=0)
+    return torch.from_numpy(out).to(xyz.device)
+
+
+def gather_points(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """``values`` (B, N, C) gathered at ``idx`` (B, ...) -> (B, ..., C)."""
+    b = values.shape[0]
+    flat = idx.reshape(b, -1)
+    out = torch.gather(values, 1, flat.unsqueeze(-1).expand(-1, -1, values.shape[-1]))
+    return out.reshape(*idx.shape, values.shape[-1])
+
+
+def ball_query(radius: float, nsample: int, xyz: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+    """(B, S, nsample) indices into ``xyz`` (B, N, 3) of neighbours of ``centres`` (B, S, 3).
+
+    The ``nsample`` nearest points with distance <= ``radius``, nearest first; missing slots
+    repeat the nearest point (which may lie outside ``radius`` only if no point is within it).
+    """
+    k = min(nsample, xyz.shape[1])
+    d = torch.cdist(centres.detach(), xyz.detach())
+    dist, idx = torch.topk(d, k, dim=-1, largest=False)
+    idx = torch.where(dist <= radius, idx, idx[..., :1].expand_as(idx))
+    if k < nsample:
+        idx = torch.cat([idx, idx[..., :1].expand(*idx.shape[:-1], nsample - k)], dim=-1)
+    return idx
+
+
+def three_nn_interpolate(xyz_to: torch.Tensor, xyz_from: torch.Tensor,
+                         feats_from: torch.Tensor) -> torch.Tensor:
+    """Features at ``xyz_to`` (B, N, 3) from ``feats_from`` (B, S, C) at ``xyz_from`` (B, S, 3)."""
+    k = min(3, xyz_from.shape[1])
+    d, idx = torch.topk(torch.cdist(xyz_to.detach(), xyz_from.detach()), k, dim=-1, largest=False)
+    w = 1.0 / (d * d + 1e-8)
+    w = w / w.sum(dim=-1, keepdim=True)
+    return (gather_points(feats_from, idx) * w.unsqueeze(-1)).sum(dim=2)
+
+
+def _mlp2d(c_in: int, widths: Sequence[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for w in widths:
+        layers += [nn.Conv2d(c_in, w, 1, bias=False), nn.BatchNorm2d(w), nn.ReLU()]
+        c_in = w
+    return nn.Sequential(*layers)
+
+
+def _mlp1d(c_in: int, widths: Sequence[int]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for w in widths:
+        layers += [nn.Conv1d(c_in, w, 1, bias=False), nn.BatchNorm1d(w), nn.ReLU()]
+        c_in = w
+    return nn.Sequential(*layers)
+
+
+class SetAbstraction(nn.Module):
+    """FPS to ``npoint`` centres, group ``nsample`` neighbours within ``radius``, shared MLP, max.
+
+    ``npoint=None`` groups everything around the origin (global feature, one centre at 0).
+    Grouped input = relative xyz (3) + the input features (``c_in``).
+    """
+
+    def __init__(self, npoint: int | None, radius: float, nsample: int, c_in: int,
+                 mlp: Sequence[int]) -> None:
+        super().__init__()
+        self.npoint, self.radius, self.nsample = npoint, radius, nsample
+        self.mlp = _mlp2d(c_in + 3, mlp)
+        self.out_channels = mlp[-1]
+
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        b = xyz.shape[0]
+        if self.npoint is None:
+            centres = xyz.new_zeros((b, 1, 3))
+            grouped_xyz = xyz.unsqueeze(1)
+            grouped = grouped_xyz if feats is None else torch.cat(
+                [grouped_xyz, feats.unsqueeze(1)], dim=-1)
+        else:
+            centres = gather_points(xyz, farthest_point_sample(xyz, self.npoint))
+            idx = ball_query(self.radius, self.nsample, xyz, centres)
+            grouped_xyz = gather_points(xyz, idx) - centres.unsqueeze(2)
+            grouped = grouped_xyz if feats is None else torch.cat(
+                [grouped_xyz, gather_points(feats, idx)], dim=-1)
+        x = self.mlp(grouped.permute(0, 3, 1, 2))  # (B, C, S, K)
+        return centres, x.max(dim=-1).values.transpose(1, 2)
+
+
+class FeaturePropagation(nn.Module):
+    """Interpolate coarse features onto the fine points, concatenate the skip, shared MLP."""
+
+    def __init__(self, c_in: int, mlp: Sequence[int]) -> None:
+        super().__init__()
+        self.mlp = _mlp1d(c_in, mlp)
+        self.out_channels = mlp[-1]
+
+    def forward(self, xyz_fine: torch.Tensor, xyz_coarse: torch.Tensor, fine: torch.Tensor | None,
+                coarse: torch.Tensor) -> torch.Tensor:
+        if xyz_coarse.shape[1] == 1:
+            up = coarse.expand(-1, xyz_fine.shape[1], -1)
+        else:
+            up = three_nn_interpolate(xyz_fine, xyz_coarse, coarse)
+        x = up if fine is None else torch.cat([fine, up], dim=-1)
+        return self.mlp(x.transpose(1, 2)).transpose(1, 2)
+
+
+@dataclass(frozen=True)
+class SALevel:
+    """One set-abstraction level: centres (None = global), radius (input unit), group size, MLP."""
+
+    npoint: int | None
+    radius: float
+    nsample: int
+    mlp: tuple[int, ...]
+
+
+#: A half-width SSG part-segmentation layout sized for CPU training at N = 2048 (units of D).
+DEFAULT_LEVELS: tuple[SALevel, ...] = (
+    SALevel(512, 0.1, 32, (32, 32, 64)),
+    SALevel(128, 0.2, 32, (64, 64, 128)),
+    SALevel(None, 0.0, 0, (128, 256)),
+)
+
+
+class PointNet2Seg(nn.Module):
+    """PointNet++ SSG segmentation backbone: per-point features (B, N, ``out_channels``).
+
+    ``c_in`` extra per-point input channels (0 = xyz only); ``levels`` the set abstractions;
+    ``fp_widths[l]`` the propagation MLP from level l+1 to l (len(levels) entries, last = finest).
+    """
+
+    def __init__(self, c_in: int = 0, levels: Sequence[SALevel] = DEFAULT_LEVELS,
+                 fp_widths: Sequence[Sequence[int]] = ((128, 128), (128, 64), (64, 64))) -> None:
+        super().__init__()
+        if len(fp_widths) != len(levels):
+            raise ValueError(f"expected {len(levels)} propagation MLPs, got {len(fp_widths)}")
+        self.c_in = c_in
+        self.sa = nn.ModuleList()
+        skip = [c_in]
+        c = c_in
+        for lv in levels:
+            m = SetAbstraction(lv.npoint, lv.radius, lv.nsample, c, lv.mlp)
+            self.sa.append(m)
+            c = m.out_channels
+            skip.append(c)
+        self.fp = nn.ModuleList()
+        for i, widths in enumerate(fp_widths):
+            fine_c = skip[len(levels) - 1 - i]
+            m = FeaturePropagation(c + fine_c, widths)
+            self.fp.append(m)
+            c = m.out_channels
+        self.out_channels = c
+
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None = None) -> torch.Tensor:
+        if (feats is None) != (self.c_in == 0):
+            raise ValueError(f"expected {self.c_in} input feature channels")
+        xyzs, fs = [xyz], [feats]
+        for sa in self.sa:
+            x, f = sa(xyzs[-1], fs[-1])
+            xyzs.append(x)
+            fs.append(f)
+        f = fs[-1]
+        for i, fp in enumerate(self.fp):
+            lvl = len(self.sa) - 1 - i
+            f = fp(xyzs[lvl], xyzs[lvl + 1], fs[lvl], f)
+        return f

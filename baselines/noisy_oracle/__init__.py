@@ -1,0 +1,1 @@
+"""The noisy oracle: ground truth with controlled errors (see README.md)."""

@@ -1,0 +1,1 @@
+"""The oracle: ground-truth labels copied into a prediction (see README.md)."""

@@ -1,0 +1,38 @@
+"""The built-in methods, registered lazily: name -> where the class lives and what
+``cartbench methods`` prints about it, so listing methods imports no model code (no torch).
+
+Add a method by adding one :class:`~cartbench.predictor.MethodInfo` line; the first use of the
+method imports its module and checks that the class agrees with the line (name, input kind,
+summary, trainable, needs_labels).
+"""
+
+from __future__ import annotations
+
+from cartbench.predictor import MethodInfo
+
+_METHODS: tuple[MethodInfo, ...] = (
+    MethodInfo(
+        "oracle",
+        "baselines.oracle.method:OracleMethod",
+        "single",
+        "ground-truth labels copied through (needs --allow-labels; scores 0 error, 100 mAP)",
+        needs_labels=True,
+    ),
+    MethodInfo(
+        "noisy-oracle",
+        "baselines.noisy_oracle.method:NoisyOracleMethod",
+        "single",
+        "ground truth with controlled axis tilt, pivot offset, motion noise and label flips",
+        needs_labels=True,
+    ),
+    MethodInfo(
+        "geometric",
+        "baselines.geometric.method:GeometricMethod",
+        "single",
+        "no learning: region growing from the command point, PCA panel, hinge on the edge "
+        "nearest the body, state assumed closed",
+    ),
+)
+
+#: name -> MethodInfo, in the order ``cartbench methods`` lists them.
+BUILTIN_METHODS: dict[str, MethodInfo] = {m.name: m for m in _METHODS}

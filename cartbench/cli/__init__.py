@@ -1,0 +1,1 @@
+"""The ``cartbench`` command line. Sub-command modules import heavy libraries only when run."""

@@ -1,0 +1,136 @@
+"""``cartbench generate``: build benchmark split files from built-in or real objects."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+NAME = "generate"
+HELP = "render objects at articulation states into versioned HDF5 splits with commands"
+
+
+def _samples(text: str) -> dict:
+    try:
+        train, val, test = (int(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"expected TRAIN,VAL,TEST sample counts per category, got {text!r}"
+        ) from exc
+    return {"train": train, "val": val, "test": test}
+
+
+def _shards(text: str) -> tuple[int, int]:
+    try:
+        i, n = (int(v) for v in text.split("/"))
+        if not 0 <= i < n:
+            raise ValueError
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected I/N with 0 <= I < N, got {text!r}") from exc
+    return i, n
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--preset",
+        default="default",
+        help="named configuration: demo, default, paper, unseen (default: default)",
+    )
+    p.add_argument(
+        "--source",
+        nargs="+",
+        metavar=("NAME", "ROOT"),
+        default=None,
+        help="builtin | partnet-mobility ROOT | shape2motion ROOT (default: builtin)",
+    )
+    p.add_argument("--categories", nargs="+", default=None, help="subset of the nine categories")
+    p.add_argument("--K", type=int, default=None, help="number of state nodes (>= 2)")
+    p.add_argument("--points", type=int, default=None, help="points per cloud N")
+    p.add_argument(
+        "--samples",
+        type=_samples,
+        default=None,
+        metavar="TRAIN,VAL,TEST",
+        help="samples per category and split",
+    )
+    p.add_argument("--renderer", default=None, help="pybullet (default), raycast or sapien")
+    p.add_argument("--seed", type=int, default=None, help="sample seed")
+    p.add_argument("--split-seed", type=int, default=None, help="instance split seed")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    p.add_argument(
+        "--only-shards",
+        type=_shards,
+        default=None,
+        metavar="I/N",
+        help="run only shards k with k mod N == I (a cluster job array); "
+        "a later run without it merges",
+    )
+    p.add_argument("--out", required=True, help="output folder (resumable)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the resolved configuration as JSON and exit",
+    )
+
+
+def resolve_config(args: argparse.Namespace):
+    from cartbench.errors import CartbenchError
+    from generators.config import preset
+
+    config = preset(args.preset)
+    changes: dict = {}
+    if args.source:
+        name, *rest = args.source
+        if name == "builtin":
+            if len(rest) > 1:
+                raise CartbenchError("--source builtin takes at most one folder (a built library)")
+            changes["source"] = "builtin"
+            changes["source_root"] = rest[0] if rest else ""
+        else:
+            if len(rest) != 1:
+                raise CartbenchError(f"--source {name} needs exactly one dataset ROOT folder")
+            changes["source"] = name
+            changes["source_root"] = rest[0]
+    if args.categories:
+        changes["categories"] = tuple(args.categories)
+    if args.K is not None:
+        changes["K"] = args.K
+    if args.points is not None:
+        changes["num_points"] = args.points
+        changes["min_part_points"] = min(config.min_part_points, max(1, args.points // 32))
+    if args.samples is not None:
+        changes["samples"] = args.samples
+    if args.renderer is not None:
+        changes["renderer"] = args.renderer
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    if args.split_seed is not None:
+        changes["split_seed"] = args.split_seed
+    return config.replace(**changes) if changes else config
+
+
+def run(args: argparse.Namespace) -> int:
+    from generators.pipeline import generate
+
+    config = resolve_config(args)
+    if args.print_config:
+        print(json.dumps(config.to_dict(), indent=2, sort_keys=True))
+        return 0
+    report = generate(
+        config,
+        args.out,
+        workers=args.workers,
+        progress=not args.no_progress,
+        only_shards=args.only_shards,
+    )
+    print(
+        f"generated in {report.seconds:.1f} s: {report.shards_run} shards run, "
+        f"{report.shards_reused} reused, {report.rejected_draws} rejected draws"
+    )
+    for name, path in report.files.items():
+        print(f"  {name:13s} {path}")
+    if report.skipped_objects:
+        print(f"skipped {len(report.skipped_objects)} objects that failed to load:")
+        for path, reason in report.skipped_objects:
+            print(f"  {path}: {reason}")
+    return 0

@@ -1,0 +1,311 @@
+"""Read ``cartbench-data/1`` HDF5 files: typed samples and whole columns.
+
+Every problem with a file (not HDF5, truncated, another format version, half-written, a
+missing dataset) is a :class:`DataFormatError` naming the file and what is wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from cartbench.data.sample import (
+    JOINT_TYPE_NAMES,
+    Command,
+    PartLabel,
+    Sample,
+    SampleLabels,
+)
+from cartbench.data.schema import FILE_KINDS, FORMAT_NAME, FORMAT_VERSION, TABLES
+from cartbench.errors import DataFormatError
+
+REGENERATE_HINT = (
+    "regenerate it with this cartbench version: `cartbench generate --preset <name> --out DIR` "
+    "(the file's generator_config attribute holds the settings it was made with)"
+)
+
+
+@dataclass(frozen=True)
+class SplitInfo:
+    """The root attributes of a split file."""
+
+    path: Path
+    format_version: int
+    kind: str
+    split: str
+    K: int
+    num_points: int
+    has_after: bool
+    num_samples: int
+    generator_id: str
+    generator_config: dict
+    fingerprint: str
+    cartbench_version: str
+
+    def to_dict(self) -> dict:
+        return {
+            "path": str(self.path),
+            "format": FORMAT_NAME,
+            "format_version": self.format_version,
+            "kind": self.kind,
+            "split": self.split,
+            "K": self.K,
+            "num_points": self.num_points,
+            "has_after": self.has_after,
+            "num_samples": self.num_samples,
+            "generator_id": self.generator_id,
+            "generator_config": self.generator_config,
+            "fingerprint": self.fingerprint,
+            "cartbench_version": self.cartbench_version,
+        }
+
+
+def _str(v) -> str:
+    return v.decode("utf-8") if isinstance(v, bytes) else str(v)
+
+
+def read_info(path: str | os.PathLike, h5: h5py.File) -> SplitInfo:
+    attrs = h5.attrs
+    p = Path(path)
+    if _str(attrs.get("format", "")) != FORMAT_NAME:
+        raise DataFormatError(
+            f"{p}: expected a {FORMAT_NAME} file (attribute format), got "
+            f"{_str(attrs.get('format', '<missing>'))!r}"
+        )
+    version = int(attrs.get("format_version", -1))
+    if version != FORMAT_VERSION:
+        raise DataFormatError(
+            f"{p}: expected format version {FORMAT_VERSION}, got {version}; {REGENERATE_HINT}"
+        )
+    if not bool(attrs.get("complete", False)):
+        raise DataFormatError(f"{p}: the file is incomplete (half-written); {REGENERATE_HINT}")
+    kind = _str(attrs.get("kind", ""))
+    if kind not in FILE_KINDS:
+        raise DataFormatError(f"{p}: expected kind in {FILE_KINDS}, got {kind!r}")
+    try:
+        config = json.loads(_str(attrs.get("generator_config", "{}")))
+    except json.JSONDecodeError as exc:
+        raise DataFormatError(f"{p}: generator_config is not valid JSON ({exc})") from exc
+    return SplitInfo(
+        path=p,
+        format_version=version,
+        kind=kind,
+        split=_str(attrs.get("split", "")),
+        K=int(attrs["K"]),
+        num_points=int(attrs["num_points"]),
+        has_after=bool(attrs["has_after"]),
+        num_samples=int(attrs["num_samples"]),
+        generator_id=_str(attrs.get("generator_id", "")),
+        generator_config=config,
+        fingerprint=_str(attrs["fingerprint"]),
+        cartbench_version=_str(attrs.get("cartbench_version", "")),
+    )
+
+
+class SplitFile:
+    """An open split file. Use as a context manager, or call :meth:`close`."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise DataFormatError(f"{self.path}: no such data file")
+        try:
+            self._h5 = h5py.File(self.path, "r")
+        except OSError as exc:
+            raise DataFormatError(
+                f"{self.path}: not a readable HDF5 file (truncated or corrupted?): {exc}"
+            ) from exc
+        try:
+            self.info = read_info(self.path, self._h5)
+            for table in TABLES:
+                if table not in self._h5:
+                    raise DataFormatError(f"{self.path}: missing group {table}/")
+            n = len(self._h5["samples/sample_id"])
+            if n != self.info.num_samples:
+                raise DataFormatError(
+                    f"{self.path}: expected {self.info.num_samples} samples, got {n} rows"
+                )
+        except (KeyError, OSError) as exc:
+            self._h5.close()
+            raise DataFormatError(f"{self.path}: damaged file: {exc}") from exc
+        except DataFormatError:
+            self._h5.close()
+            raise
+        self._cache: dict[str, np.ndarray] = {}
+
+    # ---- whole columns -----------------------------------------------------------------
+    @property
+    def has_labels(self) -> bool:
+        return self.info.kind in ("full", "private")
+
+    def __len__(self) -> int:
+        return self.info.num_samples
+
+    def _column(self, key: str) -> np.ndarray:
+        if key not in self._cache:
+            try:
+                ds = self._h5[key]
+            except KeyError as exc:
+                raise DataFormatError(
+                    f"{self.path}: dataset {key} is not in this {self.info.kind} file"
+                ) from exc
+            try:
+                if ds.dtype.kind == "O":
+                    self._cache[key] = np.array(ds.asstr()[()], dtype=object)
+                else:
+                    self._cache[key] = ds[()]
+            except OSError as exc:
+                raise DataFormatError(
+                    f"{self.path}: cannot read {key} (corrupted?): {exc}"
+                ) from exc
+        return self._cache[key]
+
+    @property
+    def sample_ids(self) -> list[str]:
+        return list(self._column("samples/sample_id"))
+
+    def table(self, name: str) -> dict[str, np.ndarray]:
+        """Row columns of ``samples``, ``parts`` or ``commands`` (no per-point arrays)."""
+        if name not in TABLES:
+            raise DataFormatError(f"expected a table in {tuple(TABLES)}, got {name!r}")
+        out = {}
+        for key in self._h5[name]:
+            ds = self._h5[f"{name}/{key}"]
+            if (
+                name == "samples"
+                and ds.ndim >= 2
+                and key not in ("camera_intrinsics", "camera_size", "camera_pose")
+            ):
+                continue
+            out[key] = self._column(f"{name}/{key}")
+        return out
+
+    def array(self, name: str, rows=None) -> np.ndarray:
+        """A per-sample dataset of ``samples/`` (e.g. ``points``), all rows or ``rows``."""
+        key = f"samples/{name}"
+        if key not in self._h5:
+            raise DataFormatError(
+                f"{self.path}: dataset {key} is not in this {self.info.kind} file"
+            )
+        try:
+            return self._h5[key][()] if rows is None else self._h5[key][rows]
+        except OSError as exc:
+            raise DataFormatError(f"{self.path}: cannot read {key} (corrupted?): {exc}") from exc
+
+    # ---- typed samples -----------------------------------------------------------------
+    def _row(self, key: str, i: int):
+        try:
+            return self._h5[key][i]
+        except OSError as exc:
+            raise DataFormatError(
+                f"{self.path}: cannot read {key} of sample row {i} (corrupted?): {exc}"
+            ) from exc
+
+    def sample(self, i: int, *, with_after: bool = True) -> Sample:
+        """Sample row ``i`` as a :class:`Sample`; labels are None in a public file."""
+        if not 0 <= i < len(self):
+            raise IndexError(f"{self.path}: sample row {i} outside 0..{len(self) - 1}")
+        sid = self._column("samples/sample_id")[i]
+        cstart = int(self._column("samples/command_start")[i])
+        ccount = int(self._column("samples/command_count")[i])
+        cmd = {k: v[cstart : cstart + ccount] for k, v in self._command_columns().items()}
+        commands = []
+        for j in range(ccount):
+            c = Command(
+                point_index=int(cmd["point_index"][j]),
+                point=cmd["point"][j].astype(np.float64),
+                target_node=int(cmd["target_node"][j]),
+                target_state=float(cmd["target_state"][j]),
+            )
+            if self.has_labels:
+                c.part_id = int(cmd["part_id"][j])
+                c.motion = float(cmd["motion"][j])
+                c.joint_type = JOINT_TYPE_NAMES[int(cmd["joint_type"][j])]
+                c.axis = cmd["axis"][j].astype(np.float64)
+                c.pivot = (
+                    None if c.joint_type == "prismatic" else cmd["pivot"][j].astype(np.float64)
+                )
+            commands.append(c)
+        after = None
+        if self.info.has_after and with_after:
+            after = self._row("samples/after_points", i)
+        meta = {"yaw": float(self._column("samples/yaw")[i])}
+        labels = None
+        if self.has_labels:
+            for key in ("source", "object_id", "object_split", "scale_to_source", "seed"):
+                v = self._column(f"samples/{key}")[i]
+                meta[key] = v.item() if hasattr(v, "item") else v
+            for key in ("camera_intrinsics", "camera_size", "camera_pose"):
+                meta[key] = self._column(f"samples/{key}")[i]
+            labels = self._labels(i)
+        return Sample(
+            sample_id=str(sid),
+            category=str(self._column("samples/category")[i]),
+            points=self._row("samples/points", i),
+            commands=commands,
+            after_points=after,
+            labels=labels,
+            meta=meta,
+        )
+
+    def _command_columns(self) -> dict[str, np.ndarray]:
+        if "_commands" not in self._cache:
+            self._cache["_commands"] = self.table("commands")
+        return self._cache["_commands"]
+
+    def _labels(self, i: int) -> SampleLabels:
+        parts_tab = self._cache.get("_parts")
+        if parts_tab is None:
+            parts_tab = self._cache["_parts"] = self.table("parts")
+        start = int(self._column("samples/part_start")[i])
+        count = int(self._column("samples/part_count")[i])
+        parts = []
+        for r in range(start, start + count):
+            jt = JOINT_TYPE_NAMES[int(parts_tab["joint_type"][r])]
+            parts.append(
+                PartLabel(
+                    part_id=int(parts_tab["part_id"][r]),
+                    joint_type=jt,
+                    axis=parts_tab["axis"][r].astype(np.float64),
+                    pivot=None if jt == "prismatic" else parts_tab["pivot"][r].astype(np.float64),
+                    q_closed=float(parts_tab["q_closed"][r]),
+                    q_open=float(parts_tab["q_open"][r]),
+                    state=float(parts_tab["state"][r]),
+                    joint_name=str(parts_tab["joint_name"][r]),
+                    link_names=tuple(json.loads(parts_tab["link_names"][r])),
+                    num_points=int(parts_tab["num_points"][r]),
+                )
+            )
+        return SampleLabels(
+            point_part=self._row("samples/point_part", i),
+            point_movable=self._row("samples/point_movable", i),
+            point_state=self._row("samples/point_state", i),
+            point_offset=self._row("samples/point_offset", i),
+            parts=parts,
+            after_point_part=self._row("samples/after_point_part", i)
+            if self.info.has_after
+            else None,
+        )
+
+    def __iter__(self):
+        for i in range(len(self)):
+            yield self.sample(i)
+
+    def close(self) -> None:
+        self._h5.close()
+
+    def __enter__(self) -> SplitFile:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_split(path: str | os.PathLike) -> SplitFile:
+    """Open a split file for reading (see :class:`SplitFile`)."""
+    return SplitFile(path)

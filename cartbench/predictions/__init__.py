@@ -1,0 +1,36 @@
+"""The prediction file format (``cartbench-predictions/1``): writer, reader and validator.
+
+Field-by-field contract: ``cartbench/predictions/README.md``.
+"""
+
+from cartbench.predictions.reader import (
+    PredictionFile,
+    PredictionInfo,
+    SamplePrediction,
+    open_predictions,
+)
+from cartbench.predictions.schema import FORMAT_NAME, FORMAT_VERSION
+from cartbench.predictions.validate import (
+    DataInputs,
+    ValidationMessage,
+    ValidationReport,
+    validate,
+    validate_against,
+)
+from cartbench.predictions.writer import CommandPrediction, PredictionWriter
+
+__all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "CommandPrediction",
+    "DataInputs",
+    "PredictionFile",
+    "PredictionInfo",
+    "PredictionWriter",
+    "SamplePrediction",
+    "ValidationMessage",
+    "ValidationReport",
+    "open_predictions",
+    "validate",
+    "validate_against",
+]

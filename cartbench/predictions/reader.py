@@ -1,0 +1,194 @@
+"""Read ``cartbench-predictions/1`` files (format in README.md of this folder).
+
+Run :func:`cartbench.predictions.validate` first on files from elsewhere: this reader checks the
+format, version and complete flag, and reports read failures as :class:`DataFormatError`, but it
+trusts shapes and dtypes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from cartbench.errors import DataFormatError
+from cartbench.predictions.schema import FORMAT_NAME, FORMAT_VERSION, JOINT_TYPE_NAMES
+from cartbench.predictions.writer import CommandPrediction
+
+
+@dataclass(frozen=True)
+class PredictionInfo:
+    """Root attributes of a prediction file."""
+
+    path: Path
+    format_version: int
+    method: str
+    settings: dict
+    data_fingerprint: str
+    data_split: str
+    num_points: int
+    num_samples: int
+    cartbench_version: str
+
+
+@dataclass
+class SamplePrediction:
+    """One sample's answer, as written by :meth:`PredictionWriter.add`."""
+
+    sample_id: str
+    point_part: np.ndarray
+    commands: list[CommandPrediction]
+    part_confidence: dict[int, float]
+    manipulated_points: np.ndarray | None
+
+
+def _s(v) -> str:
+    return v.decode("utf-8") if isinstance(v, bytes) else str(v)
+
+
+class PredictionFile:
+    """An open prediction file; a context manager."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise DataFormatError(f"{self.path}: no such prediction file")
+        try:
+            self._h5 = h5py.File(self.path, "r")
+        except OSError as exc:
+            raise DataFormatError(
+                f"{self.path}: not a readable HDF5 file (truncated or corrupted?): {exc}"
+            ) from exc
+        try:
+            a = self._h5.attrs
+            if _s(a.get("format", "")) != FORMAT_NAME:
+                raise DataFormatError(
+                    f"{self.path}: expected a {FORMAT_NAME} file, got format {_s(a.get('format', ''))!r}"
+                )
+            version = int(a.get("format_version", -1))
+            if version != FORMAT_VERSION:
+                raise DataFormatError(
+                    f"{self.path}: expected format version {FORMAT_VERSION}, got {version}"
+                )
+            if not bool(a.get("complete", False)):
+                raise DataFormatError(f"{self.path}: the file is incomplete (half-written)")
+            self.info = PredictionInfo(
+                path=self.path,
+                format_version=version,
+                method=_s(a["method"]),
+                settings=json.loads(_s(a["settings"])),
+                data_fingerprint=_s(a["data_fingerprint"]),
+                data_split=_s(a.get("data_split", "")),
+                num_points=int(a["num_points"]),
+                num_samples=int(a["num_samples"]),
+                cartbench_version=_s(a.get("cartbench_version", "")),
+            )
+        except (KeyError, OSError, ValueError) as exc:
+            self._h5.close()
+            raise DataFormatError(f"{self.path}: damaged prediction file: {exc}") from exc
+        except DataFormatError:
+            self._h5.close()
+            raise
+        self._cache: dict[str, np.ndarray] = {}
+
+    def _column(self, key: str) -> np.ndarray:
+        if key not in self._cache:
+            try:
+                ds = self._h5[key]
+                self._cache[key] = (
+                    np.array(ds.asstr()[()], dtype=object) if ds.dtype.kind == "O" else ds[()]
+                )
+            except (KeyError, OSError) as exc:
+                raise DataFormatError(f"{self.path}: cannot read {key}: {exc}") from exc
+        return self._cache[key]
+
+    @property
+    def sample_ids(self) -> list[str]:
+        return [str(s) for s in self._column("samples/sample_id")]
+
+    def __len__(self) -> int:
+        return len(self._column("samples/sample_id"))
+
+    def table(self, group: str) -> dict[str, np.ndarray]:
+        """Whole columns of ``commands``, ``parts`` or ``manipulated/sample_row``."""
+        names = {
+            "commands": ("sample_row", "command_index", "joint_type", "axis", "pivot", "motion"),
+            "parts": ("sample_row", "part_id", "confidence"),
+            "manipulated": ("sample_row",),
+        }
+        if group not in names:
+            raise DataFormatError(f"expected a table in {tuple(names)}, got {group!r}")
+        return {n: self._column(f"{group}/{n}") for n in names[group]}
+
+    def _rows(self, key: str, rows: np.ndarray) -> np.ndarray:
+        """Rows of a per-sample dataset in the given order (h5py reads ascending unique rows)."""
+        rows = np.asarray(rows, np.int64)
+        ds = self._h5[key]
+        if len(rows) == 0:
+            return np.zeros((0, *ds.shape[1:]), ds.dtype)
+        uniq, inv = np.unique(rows, return_inverse=True)
+        try:
+            block = ds[uniq[0] : uniq[-1] + 1] if uniq[-1] - uniq[0] < 2 * len(uniq) else ds[uniq]
+        except OSError as exc:
+            raise DataFormatError(f"{self.path}: cannot read {key} (corrupted?): {exc}") from exc
+        if block.shape[0] != len(uniq):
+            block = block[uniq - uniq[0]]
+        return block[inv]
+
+    def point_part(self, rows: np.ndarray) -> np.ndarray:
+        """``samples/point_part`` of prediction rows ``rows`` (any order), (len(rows), N) int16."""
+        return self._rows("samples/point_part", rows)
+
+    def manipulated_points(self, rows: np.ndarray) -> np.ndarray:
+        """``manipulated/points`` rows (rows of the ``manipulated`` group, not sample rows)."""
+        return self._rows("manipulated/points", rows)
+
+    def sample(self, sample_id: str) -> SamplePrediction:
+        """The answer for ``sample_id`` (KeyError if the file has none)."""
+        ids = self._column("samples/sample_id")
+        hit = np.flatnonzero(ids == sample_id)
+        if len(hit) == 0:
+            raise KeyError(f"{self.path}: no prediction for sample {sample_id!r}")
+        r = int(hit[0])
+        cmd = self.table("commands")
+        sel = np.flatnonzero(cmd["sample_row"] == r)
+        sel = sel[np.argsort(cmd["command_index"][sel], kind="stable")]
+        commands = [
+            CommandPrediction(
+                joint_type=JOINT_TYPE_NAMES[int(cmd["joint_type"][k])]
+                if int(cmd["joint_type"][k]) < 2
+                else int(cmd["joint_type"][k]),
+                axis=cmd["axis"][k].astype(np.float64),
+                pivot=cmd["pivot"][k].astype(np.float64),
+                motion=float(cmd["motion"][k]),
+            )
+            for k in sel
+        ]
+        parts = self.table("parts")
+        psel = parts["sample_row"] == r
+        conf = {
+            int(p): float(v)
+            for p, v in zip(parts["part_id"][psel], parts["confidence"][psel], strict=True)
+        }
+        man = self.table("manipulated")["sample_row"]
+        mrow = np.flatnonzero(man == r)
+        cloud = self.manipulated_points(mrow[:1])[0] if len(mrow) else None
+        return SamplePrediction(sample_id, self.point_part(np.array([r]))[0], commands, conf, cloud)
+
+    def close(self) -> None:
+        self._h5.close()
+
+    def __enter__(self) -> PredictionFile:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_predictions(path: str | os.PathLike) -> PredictionFile:
+    """Open a prediction file for reading (see :class:`PredictionFile`)."""
+    return PredictionFile(path)

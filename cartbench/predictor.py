@@ -1,0 +1,337 @@
+"""The one interface every cartbench method implements, and the method registry.
+
+A method is a subclass of :class:`Predictor`. It sees each sample through an
+:class:`InputSample` (the cloud and the commands, no labels; the after-cloud only for
+``input_kind = "pair"``) and answers with a :class:`SamplePredictionOut` per sample. The
+harness (:mod:`cartbench.harness`) reads the data file, builds the input views, seeds, batches,
+times and writes the prediction file; a method never opens a data file to predict.
+
+Frames and units are the data format's (``cartbench/data/README.md``): sample frame (object
+frame turned by an unknown yaw about +z, z up), lengths in D (rest bounding-box diagonal),
+angles in radians, states normalised to [0, 1], state node ``T_k`` at ``s = k / (K - 1)``.
+
+Registry: defining a subclass with a ``name`` registers it (``register=False`` in the class
+statement opts out). Built-in methods are registered lazily from
+:data:`baselines.registry.BUILTIN_METHODS` (``"module:Class"`` plus the metadata that
+``cartbench methods`` prints), so listing methods imports no model code.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from cartbench.errors import CartbenchError
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from cartbench.data.sample import Command, SampleLabels
+    from cartbench.harness.train import TrainRun
+    from cartbench.predictions.writer import CommandPrediction
+
+INPUT_KINDS: tuple[str, ...] = ("single", "pair")
+
+
+class PredictorDefinitionError(TypeError):
+    """A :class:`Predictor` subclass is missing a required piece (raised at definition)."""
+
+
+@dataclass(frozen=True)
+class InputCommand:
+    """One command as a method sees it: the point naming the part and the target node.
+
+    ``point_index`` indexes ``InputSample.points``; ``point`` (3,) is that point (D, sample
+    frame); ``target_node`` is k in 0..K-1 and ``target_state`` = k / (K - 1).
+    """
+
+    point_index: int
+    point: np.ndarray
+    target_node: int
+    target_state: float
+
+
+@dataclass(frozen=True)
+class InputSample:
+    """What a method receives for one sample.
+
+    ``points`` (N, 3) float32, D, sample frame. ``after_points`` (N, 3) only for pair-input
+    methods (None otherwise). ``labels`` and ``truth_commands`` (the data's
+    :class:`~cartbench.data.sample.SampleLabels` and labelled commands) only for methods with
+    ``needs_labels = True`` run behind ``--allow-labels`` (oracles); None otherwise.
+    ``row`` is the sample's row in the data file and ``seed`` the run's seed: use
+    :meth:`rng` for per-sample randomness, which does not depend on batching or resuming.
+    """
+
+    sample_id: str
+    category: str
+    points: np.ndarray
+    commands: tuple[InputCommand, ...]
+    K: int
+    row: int
+    seed: int
+    after_points: np.ndarray | None = None
+    labels: SampleLabels | None = None
+    truth_commands: tuple[Command, ...] | None = None
+
+    @property
+    def num_points(self) -> int:
+        return int(self.points.shape[0])
+
+    def rng(self) -> np.random.Generator:
+        """A generator seeded from (run seed, sample row): same draws however the run is cut."""
+        return np.random.default_rng([int(self.seed), int(self.row)])
+
+
+@dataclass
+class SamplePredictionOut:
+    """A method's answer for one sample.
+
+    ``point_part`` (N,) integer: 0 = static, any positive id = one movable part;
+    ``commands``: one :class:`~cartbench.predictions.writer.CommandPrediction` per input
+    command, in the input's order (joint type, axis (3,), pivot (3,) or None for prismatic,
+    signed motion in rad or D about/along the axis that takes the part to the target node);
+    ``part_confidence``: optional {predicted part id: score} for dataset-level AP (1.0 each when
+    absent); ``manipulated_points``: optional (N, 3) cloud after the motion.
+    """
+
+    point_part: np.ndarray
+    commands: list[CommandPrediction]
+    part_confidence: dict[int, float] | None = None
+    manipulated_points: np.ndarray | None = None
+
+
+def _overrides(cls: type, name: str) -> bool:
+    """Whether ``cls`` (or a base below :class:`Predictor`) defines ``name`` itself."""
+    for klass in cls.__mro__:
+        if klass is Predictor:
+            return False
+        if name in klass.__dict__:
+            return True
+    return False
+
+
+class Predictor:
+    """Base class of every method (LeRobot-style: class attributes describe it).
+
+    A subclass must define:
+
+    - ``name`` (str): the registry key, e.g. ``"geometric"``;
+    - ``summary`` (str): one line for ``cartbench methods``;
+    - ``input_kind``: ``"single"`` (the cloud only) or ``"pair"`` (also ``after_points``);
+    - :meth:`predict` (one sample) or :meth:`predict_batch` (a list).
+
+    Optional: ``needs_labels = True`` (oracles; run only behind ``--allow-labels``),
+    ``default_config`` (the settings a user may change with ``--set key=value``),
+    ``trainable = True`` with :meth:`fit`, :meth:`save` and :meth:`load`, ``demo_recipe`` (the
+    ``cartbench train`` keyword arguments that let ``cartbench demo`` train it in its budget).
+    A subclass missing a required piece raises :class:`PredictorDefinitionError` when defined.
+    """
+
+    name: ClassVar[str]
+    summary: ClassVar[str]
+    input_kind: ClassVar[str]
+    needs_labels: ClassVar[bool] = False
+    trainable: ClassVar[bool] = False
+    default_config: ClassVar[dict[str, Any]] = {}
+    demo_recipe: ClassVar[dict[str, Any] | None] = None
+
+    def __init_subclass__(cls, register: bool = True, abstract: bool = False, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        if abstract:
+            return
+        where = f"{cls.__module__}.{cls.__qualname__}"
+        for attr in ("name", "summary", "input_kind"):
+            value = getattr(cls, attr, None)
+            if not isinstance(value, str) or not value.strip():
+                raise PredictorDefinitionError(
+                    f"{where}: expected class attribute {attr!r} (a non-empty str), got "
+                    f"{value!r}; every Predictor subclass defines name, summary and input_kind"
+                )
+        if cls.input_kind not in INPUT_KINDS:
+            raise PredictorDefinitionError(
+                f"{where}: expected input_kind in {INPUT_KINDS}, got {cls.input_kind!r}"
+            )
+        if "\n" in cls.summary:
+            raise PredictorDefinitionError(f"{where}: expected a one-line summary, got a newline")
+        if not (_overrides(cls, "predict") or _overrides(cls, "predict_batch")):
+            raise PredictorDefinitionError(
+                f"{where}: expected an implementation of predict(sample) or "
+                f"predict_batch(samples), got neither"
+            )
+        if not isinstance(cls.default_config, dict):
+            raise PredictorDefinitionError(f"{where}: expected default_config to be a dict")
+        if cls.trainable:
+            missing = [m for m in ("fit", "save", "load") if not _overrides(cls, m)]
+            if missing:
+                raise PredictorDefinitionError(
+                    f"{where}: trainable = True needs {', '.join(missing)}(); got no "
+                    f"implementation of {', '.join(missing)}"
+                )
+        if register:
+            _register(cls)
+
+    def __init__(self, config: dict[str, Any] | None = None) -> None:
+        unknown = sorted(set(config or {}) - set(self.default_config))
+        if unknown:
+            known = ", ".join(sorted(self.default_config)) or "none"
+            raise CartbenchError(
+                f"method {self.name!r}: unknown setting(s) {', '.join(unknown)}; known: {known}"
+            )
+        self.config: dict[str, Any] = {**self.default_config, **(config or {})}
+        #: Set by the harness before predicting or fitting: "cpu" or "cuda[:i]".
+        self.device: str = "cpu"
+
+    # ---- prediction -------------------------------------------------------------------------
+    def predict(self, sample: InputSample) -> SamplePredictionOut:
+        """Answer one sample (implement this or :meth:`predict_batch`)."""
+        raise NotImplementedError
+
+    def predict_batch(self, samples: Sequence[InputSample]) -> list[SamplePredictionOut]:
+        """Answer a batch, one output per sample in order (default: :meth:`predict` each)."""
+        return [self.predict(s) for s in samples]
+
+    def settings(self) -> dict[str, Any]:
+        """Everything that decides this method's answers, recorded in the prediction file."""
+        return dict(self.config)
+
+    # ---- learning ---------------------------------------------------------------------------
+    def fit(self, train_path: Path, val_path: Path | None, run: TrainRun) -> None:
+        """Train on ``train_path`` (validate on ``val_path``). ``run`` (see
+        :class:`cartbench.harness.train.TrainRun`) carries epochs, device, seed, the resume
+        point, a progress bar, the CSV log and checkpointing."""
+        raise CartbenchError(f"method {self.name!r} does not learn; there is nothing to train")
+
+    def save(self, path: Path) -> None:
+        """Write the learned state into the (existing, empty) folder ``path``."""
+        raise CartbenchError(f"method {self.name!r} has no learned state to save")
+
+    def load(self, path: Path) -> None:
+        """Read the state :meth:`save` wrote into ``path``."""
+        raise CartbenchError(f"method {self.name!r} has no learned state to load")
+
+
+# ---- registry ---------------------------------------------------------------------------------
+_REGISTERED: dict[str, type[Predictor]] = {}
+
+
+@dataclass(frozen=True)
+class MethodInfo:
+    """What ``cartbench methods`` shows about a method, available without importing it."""
+
+    name: str
+    target: str
+    input_kind: str
+    summary: str
+    trainable: bool = False
+    needs_labels: bool = False
+    builtin: bool = field(default=True, compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "input_kind": self.input_kind,
+            "trainable": self.trainable,
+            "needs_labels": self.needs_labels,
+            "summary": self.summary,
+            "target": self.target,
+        }
+
+
+def _target(cls: type) -> str:
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def _register(cls: type[Predictor]) -> None:
+    old = _REGISTERED.get(cls.name)
+    if old is not None and _target(old) != _target(cls):
+        raise PredictorDefinitionError(
+            f"{_target(cls)}: method name {cls.name!r} is already taken by {_target(old)}"
+        )
+    builtin = _builtins().get(cls.name)
+    if builtin is not None and builtin.target != _target(cls):
+        raise PredictorDefinitionError(
+            f"{_target(cls)}: method name {cls.name!r} is a built-in method ({builtin.target})"
+        )
+    _REGISTERED[cls.name] = cls
+
+
+def _builtins() -> dict[str, MethodInfo]:
+    from baselines.registry import BUILTIN_METHODS
+
+    return BUILTIN_METHODS
+
+
+def info_of(cls: type[Predictor]) -> MethodInfo:
+    return MethodInfo(
+        cls.name, _target(cls), cls.input_kind, cls.summary, bool(cls.trainable),
+        bool(cls.needs_labels), builtin=False,
+    )
+
+
+def available_methods() -> list[MethodInfo]:
+    """Built-in methods (from the lazy table, nothing imported) then other registered ones."""
+    out = dict(_builtins())
+    for name in sorted(_REGISTERED):
+        out.setdefault(name, info_of(_REGISTERED[name]))
+    return list(out.values())
+
+
+def method_names() -> list[str]:
+    return [m.name for m in available_methods()]
+
+
+def get_method(name: str) -> type[Predictor]:
+    """The class registered as ``name``; built-ins are imported on first use."""
+    if name in _REGISTERED:
+        return _REGISTERED[name]
+    builtin = _builtins().get(name)
+    if builtin is None:
+        raise CartbenchError(
+            f"unknown method {name!r}; known methods: {', '.join(method_names())} "
+            f"(`cartbench methods` lists them)"
+        )
+    import importlib
+
+    module_name, _, qualname = builtin.target.partition(":")
+    module = importlib.import_module(module_name)
+    cls = module
+    for part in qualname.split("."):
+        cls = getattr(cls, part)
+    _check_builtin(builtin, cls)
+    return cls
+
+
+def _check_builtin(info: MethodInfo, cls: Any) -> None:
+    if not (isinstance(cls, type) and issubclass(cls, Predictor)):
+        raise CartbenchError(f"built-in method {info.name!r}: {info.target} is not a Predictor")
+    got = info_of(cls)
+    for attr in ("name", "input_kind", "summary", "trainable", "needs_labels"):
+        if getattr(got, attr) != getattr(info, attr):
+            raise CartbenchError(
+                f"built-in method {info.name!r}: baselines/registry.py says {attr} = "
+                f"{getattr(info, attr)!r}, but {info.target} has {getattr(got, attr)!r}"
+            )
+
+
+def create(name: str | type[Predictor], config: dict[str, Any] | None = None) -> Predictor:
+    """An instance of the method ``name`` (or class) with ``config`` over its defaults."""
+    cls = get_method(name) if isinstance(name, str) else name
+    return cls(config)
+
+
+def parse_settings(items: Sequence[str]) -> dict[str, Any]:
+    """``["tilt_deg=5", "mode=\"x\""]`` -> dict; values are JSON when they parse, else str."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise CartbenchError(f"expected --set KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = value
+    return out

@@ -1,0 +1,1 @@
+"""Object loaders, the built-in object library, renderers and sample generation."""

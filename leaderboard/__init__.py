@@ -1,0 +1,1 @@
+"""The cartbench leaderboard: submission store, scoring against hidden labels, publishing."""

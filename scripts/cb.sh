@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# cartbench's two top-level commands, each setting up .venv on first use:
+#   bash scripts/cb.sh demo [ARGS]   build the built-in data, run every ready method, print tables
+#   bash scripts/cb.sh test [ARGS]   run the test suite (what CI runs)
+#   bash scripts/cb.sh setup         only (re)install .venv
+# The CPU build of torch is installed first, so pip never resolves a multi-GB CUDA build.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="$root/.venv"
+stamp="$venv/.cartbench-installed"
+
+setup() {
+  if [ ! -x "$venv/bin/python" ]; then
+    python3 -m venv "$venv"
+  fi
+  if [ ! -f "$stamp" ] || [ "$root/pyproject.toml" -nt "$stamp" ]; then
+    "$venv/bin/python" -m pip install -q --upgrade pip
+    "$venv/bin/python" -m pip install -q "torch==2.13.0"
+    "$venv/bin/python" -m pip install -q -e "$root[test,leaderboard]"
+    touch "$stamp"
+  fi
+}
+
+cmd="${1:-}"
+[ $# -gt 0 ] && shift
+case "$cmd" in
+  setup) setup ;;
+  demo) setup; exec "$venv/bin/cartbench" demo "$@" ;;
+  test) setup; cd "$root"; exec "$venv/bin/python" -m pytest -q "$@" ;;
+  *) echo "usage: bash scripts/cb.sh {demo|test|setup} [ARGS]" >&2; exit 2 ;;
+esac

@@ -1,0 +1,85 @@
+"""PointNet++ building blocks: FPS and ball query against brute force, shapes of the backbone."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from baselines.common.pointnet2 import (
+    PointNet2Seg,
+    SALevel,
+    ball_query,
+    farthest_point_sample,
+    three_nn_interpolate,
+)
+
+
+def _naive_fps(p: np.ndarray, m: int) -> list[int]:
+    chosen = [0]
+    d = np.linalg.norm(p - p[0], axis=1)
+    for _ in range(m - 1):
+        i = int(np.argmax(d))
+        chosen.append(i)
+        d = np.minimum(d, np.linalg.norm(p - p[i], axis=1))
+    return chosen
+
+
+def test_fps_equals_brute_force_farthest_point_order():
+    rng = np.random.default_rng(0)
+    xyz = rng.normal(size=(2, 300, 3)).astype(np.float32)
+    idx = farthest_point_sample(torch.from_numpy(xyz), 20)
+    assert idx.shape == (2, 20)
+    for b in range(2):
+        assert sorted(idx[b].tolist()) == sorted(_naive_fps(xyz[b].astype(np.float64), 20))
+        assert idx[b, 0] == 0
+
+
+def test_fps_on_a_line_picks_the_ends_first():
+    xyz = torch.tensor([[[0.0, 0, 0], [1.0, 0, 0], [0.4, 0, 0], [0.2, 0, 0], [0.7, 0, 0]]])
+    assert farthest_point_sample(xyz, 3)[0].tolist()[:2] == [0, 1]
+    assert farthest_point_sample(xyz, 3)[0].tolist()[2] == 2  # 0.4: farthest from both ends
+
+
+def test_ball_query_returns_exactly_the_points_within_radius():
+    rng = np.random.default_rng(1)
+    xyz = torch.from_numpy(rng.uniform(size=(1, 200, 3)).astype(np.float32))
+    centres = xyz[:, :10]
+    idx = ball_query(0.15, 64, xyz, centres)
+    assert idx.shape == (1, 10, 64)
+    d = torch.cdist(centres, xyz)[0]
+    for s in range(10):
+        inside = set(torch.nonzero(d[s] <= 0.15).squeeze(1).tolist())
+        assert len(inside) <= 64  # the radius is small enough that nothing is cut
+        assert set(idx[0, s].tolist()) == inside
+        assert idx[0, s, 0] == s  # nearest first: the centre itself
+
+
+def test_ball_query_pads_with_the_nearest_point_and_caps_at_nsample():
+    xyz = torch.tensor([[[0.0, 0, 0], [0.05, 0, 0], [0.5, 0, 0], [0.09, 0, 0]]])
+    idx = ball_query(0.1, 6, xyz, xyz[:, :1])
+    assert idx[0, 0].tolist() == [0, 1, 3, 0, 0, 0]
+    assert ball_query(0.1, 2, xyz, xyz[:, :1])[0, 0].tolist() == [0, 1]
+
+
+def test_three_nn_interpolation_reproduces_values_at_sources_and_weights():
+    src = torch.tensor([[[0.0, 0, 0], [1.0, 0, 0], [0.0, 2, 0]]])
+    f = torch.tensor([[[1.0], [3.0], [5.0]]])
+    at_src = three_nn_interpolate(src, src, f)
+    assert torch.allclose(at_src, f, atol=1e-5)
+    q = torch.tensor([[[0.5, 0.0, 0.0]]])
+    w = torch.tensor([1 / 0.25, 1 / 0.25, 1 / (0.25 + 4)])
+    expected = (w * torch.tensor([1.0, 3.0, 5.0])).sum() / w.sum()
+    assert torch.allclose(three_nn_interpolate(q, src, f)[0, 0, 0], expected, atol=1e-5)
+
+
+def test_backbone_shapes_and_gradients():
+    torch.manual_seed(0)
+    levels = (SALevel(64, 0.3, 16, (16, 32)), SALevel(16, 0.6, 16, (32, 64)),
+              SALevel(None, 0.0, 0, (64,)))
+    net = PointNet2Seg(3, levels, ((32,), (32,), (16, 16)))
+    xyz = torch.rand(2, 256, 3)
+    feats = xyz.clone().requires_grad_(True)
+    out = net(xyz, feats)
+    assert out.shape == (2, 256, 16) and net.out_channels == 16
+    out.square().mean().backward()
+    assert feats.grad is not None and feats.grad.abs().sum() > 0

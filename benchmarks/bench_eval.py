@@ -35,11 +35,27 @@ def synthetic_chunk(rng: np.random.Generator, S: int, N: int) -> tuple[TruthBatc
     g = rng.normal(size=(C, 3))
     g /= np.linalg.norm(g, axis=1, keepdims=True)
     piv = np.where(jt[:, None] == 0, rng.normal(0, 0.2, (C, 3)), np.nan)
-    truth = TruthBatch(pts, lab, np.repeat(np.arange(S), 2), np.tile([0, 1], S), np.tile([1, 2], S), jt, g, piv,
-                       rng.uniform(-1.5, 1.5, C))
+    truth = TruthBatch(
+        pts,
+        lab,
+        np.repeat(np.arange(S), 2),
+        np.tile([0, 1], S),
+        np.tile([1, 2], S),
+        jt,
+        g,
+        piv,
+        rng.uniform(-1.5, 1.5, C),
+    )
     noisy = np.where(rng.random((S, N)) < 0.9, lab, 0).astype(np.int16)
-    pred = PredictionBatch(np.ones(S, bool), noisy, np.ones(C, bool), jt, g + rng.normal(0, 0.05, (C, 3)),
-                           np.nan_to_num(piv) + rng.normal(0, 0.02, (C, 3)), truth.cmd_motion + rng.normal(0, 0.05, C))
+    pred = PredictionBatch(
+        np.ones(S, bool),
+        noisy,
+        np.ones(C, bool),
+        jt,
+        g + rng.normal(0, 0.05, (C, 3)),
+        np.nan_to_num(piv) + rng.normal(0, 0.02, (C, 3)),
+        truth.cmd_motion + rng.normal(0, 0.05, C),
+    )
     return truth, pred
 
 
@@ -78,10 +94,16 @@ def main() -> None:
     ap.add_argument("--file-per-category", type=int, default=64)
     args = ap.parse_args()
     rate = bench_metrics(args.samples, args.points, args.chunk)
-    print(f"metrics: {args.samples} samples x {args.points} points, 2 commands each: {rate:,.0f} samples/s (one core)")
+    print(
+        f"metrics: {args.samples} samples x {args.points} points, 2 commands each: "
+        f"{rate:,.0f} samples/s (one core)"
+    )
     n, frate = bench_files(args.file_per_category, args.points)
-    print(f"evaluate() from files (validate + read + score + rows): {n} samples x {args.points} points: "
-          f"{frate:,.0f} samples/s")
+    print(
+        f"evaluate() from files (validate + read + score + rows): "
+        f"{n} samples x {args.points} points: "
+        f"{frate:,.0f} samples/s"
+    )
 
 
 if __name__ == "__main__":

@@ -42,7 +42,11 @@ class GeneratorConfig:
     K: int = 3
     num_points: int = 2048
     renderer: str = "pybullet"
-    camera: dict = field(default_factory=lambda: CameraSettings().to_dict())
+    #: Camera settings (generators/render/camera.py). The image is sized to give a few times N
+    #: foreground points; a view with fewer than N is re-rendered larger (generators/README.md).
+    camera: dict = field(
+        default_factory=lambda: CameraSettings(width=192, height=144).to_dict()
+    )
     samples: dict = field(default_factory=lambda: {"train": 300, "val": 50, "test": 50})
     #: Fractions of each category's object instances in train / val / test.
     split_fractions: dict = field(default_factory=lambda: {"train": 0.7, "val": 0.15, "test": 0.15})
@@ -136,6 +140,7 @@ def preset(name: str) -> GeneratorConfig:
             samples={"train": 24, "val": 6, "test": 6},
             library_per_category=8,
             samples_per_shard=24,
+            camera=CameraSettings(width=160, height=120).to_dict(),
         )
     if name == "paper":
         return GeneratorConfig(
@@ -144,7 +149,7 @@ def preset(name: str) -> GeneratorConfig:
             min_part_points=128,
             samples={"train": 10_000, "val": 1_000, "test": 1_000},
             samples_per_shard=250,
-            camera=CameraSettings(width=640, height=480).to_dict(),
+            camera=CameraSettings(width=320, height=240).to_dict(),
         )
     if name == "unseen":
         return GeneratorConfig(

@@ -55,17 +55,31 @@ class SampleSettings:
     command_joint_types: tuple[str, ...] = ("revolute", "prismatic")
     #: FPS kd-tree height (fpsample's bucket size is 2**h).
     fps_height: int = 5
+    #: FPS runs on a random subset of at most this many times N points (0: on every point).
+    fps_candidates_factor: float = 2.0
 
 
 def farthest_point_indices(
-    points: np.ndarray, n: int, rng: np.random.Generator, height: int = 5
+    points: np.ndarray,
+    n: int,
+    rng: np.random.Generator,
+    height: int = 5,
+    candidates_factor: float = 0.0,
 ) -> np.ndarray:
-    """Exactly ``n`` sorted indices of ``points`` by farthest-point sampling, seeded start."""
-    start = int(rng.integers(len(points)))
+    """Exactly ``n`` sorted indices of ``points`` by farthest-point sampling, seeded start.
+
+    With ``candidates_factor > 0`` the sampling runs on a uniform random subset of at most
+    ``candidates_factor * n`` points (FPS cost grows with the input size; a view usually has
+    several times N foreground pixels).
+    """
+    pool = np.arange(len(points))
+    if candidates_factor > 0 and len(points) > candidates_factor * n:
+        pool = np.sort(rng.choice(len(points), size=int(candidates_factor * n), replace=False))
+    start = int(rng.integers(len(pool)))
     idx = fpsample.bucket_fps_kdline_sampling(
-        points.astype(np.float32), n, h=height, start_idx=start
+        points[pool].astype(np.float32), n, h=height, start_idx=start
     )
-    return np.sort(np.asarray(idx, dtype=np.int64))
+    return np.sort(pool[np.asarray(idx, dtype=np.int64)])
 
 
 def yaw_transform(yaw: float) -> np.ndarray:
@@ -137,14 +151,18 @@ class SampleMaker:
                         before = self.scene.render(cfg_before, camera, rng=rng)
                 if len(before.points) < n:
                     continue
-                sel = farthest_point_indices(before.points, n, rng, st.fps_height)
+                sel = farthest_point_indices(
+                    before.points, n, rng, st.fps_height, st.fps_candidates_factor
+                )
                 part_b = self._labels_of(before)[sel]
                 if any(int(np.sum(part_b == p.part_id)) < st.min_part_points for p in commanded):
                     continue
                 after = self.scene.render(cfg_after, camera, rng=rng)
                 if len(after.points) < n:
                     continue
-                sel_a = farthest_point_indices(after.points, n, rng, st.fps_height)
+                sel_a = farthest_point_indices(
+                    after.points, n, rng, st.fps_height, st.fps_candidates_factor
+                )
                 return self._assemble(
                     rng,
                     sample_id,

@@ -30,15 +30,20 @@ def test_cells_trace_to_rows(case):
     t1, t2 = tb.table1(res), tb.table2(res)
     cmd, smp = res.commands, res.samples
     sel = cmd[cmd["column"] == "revolute/oven"]
-    assert t1["rows"]["axis_direction_deg"]["revolute/oven"] == pytest.approx(sel["axis_deg"].mean())
+    assert t1["rows"]["axis_direction_deg"]["revolute/oven"] == pytest.approx(
+        sel["axis_deg"].mean()
+    )
     assert t1["rows"]["axis_position_D"]["prismatic/storage"] is None
     assert t1["rows"]["axis_direction_deg"]["revolute/laptop"] is None
     present = [c for c in t1["columns"] if t1["commands"][c]]
     assert t1["rows"]["axis_direction_deg"]["avg"] == pytest.approx(
-        np.mean([t1["rows"]["axis_direction_deg"][c] for c in present]))
+        np.mean([t1["rows"]["axis_direction_deg"][c] for c in present])
+    )
     rev = [t1["rows"]["motion"][c] for c in present if c.startswith("revolute/")]
     assert t1["rows"]["motion"]["avg_revolute"] == pytest.approx(np.mean(rev))
-    assert t2["rows"]["mAP_pct"]["oven"] == pytest.approx(100 * smp[smp["category"] == "oven"]["shape_ap"].mean())
+    assert t2["rows"]["mAP_pct"]["oven"] == pytest.approx(
+        100 * smp[smp["category"] == "oven"]["shape_ap"].mean()
+    )
     assert t2["rows"]["mAP_pct"]["laptop"] is None
     # the missing sample (row 2, cabinet) is penalised and counted
     assert not smp["answered"][2] and smp["penalised"][2] and smp["shape_ap"][2] == 0.0
@@ -52,7 +57,9 @@ def test_text_report(case):
     assert "Table 1" in text and "Table 2" in text and "Table 3" not in text
     assert "axis direction (deg)" in text and "axis position (D)" in text
     assert "paper: Cart" in text and "penalised samples per category: cabinet" in text
-    lap = text.splitlines()[[i for i, line in enumerate(text.splitlines()) if line.startswith("axis direction")][0]]
+    lap = text.splitlines()[
+        [i for i, line in enumerate(text.splitlines()) if line.startswith("axis direction")][0]
+    ]
     assert " - " in lap  # laptop column has no samples
     assert "Table 3" in render_text(res, table3=True)
 
@@ -60,7 +67,21 @@ def test_text_report(case):
 def test_cli_outputs(case, capsys):
     d, data, pred, res = case
     out_json, out_csv, out_pq = d / "r.json", d / "rows.csv", d / "rows.parquet"
-    assert main(["evaluate", str(pred), "--data", str(data), "--json", str(out_json), "--csv", str(out_csv)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                str(pred),
+                "--data",
+                str(data),
+                "--json",
+                str(out_json),
+                "--csv",
+                str(out_csv),
+            ]
+        )
+        == 0
+    )
     assert "Table 1" in capsys.readouterr().out
     rep = json.loads(out_json.read_text())
     assert rep["metric_config_version"] == "cartbench-metrics/1"
@@ -78,7 +99,9 @@ def test_cli_outputs(case, capsys):
 
 
 def test_table3_for_unseen_preset(tmp_path):
-    data = write_split(tmp_path / "u.h5", per_category=2, n=16, preset="unseen", categories=["oven", "fridge"])
+    data = write_split(
+        tmp_path / "u.h5", per_category=2, n=16, preset="unseen", categories=["oven", "fridge"]
+    )
     res = evaluate(noisy_predict(data, tmp_path / "p.h5", skip=-1, nan_every=0), data)
     assert tb.wants_table3(res)
     rep = build_report(res)

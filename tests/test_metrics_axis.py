@@ -49,8 +49,12 @@ def test_parallel_offset_lines_distance():
 
 def test_skew_lines_distance():
     # x-axis through origin vs. y-direction line through (0, 0, 0.2): distance 0.2.
-    d = axis_position_error(np.array([[0.0, 5.0, 0.2]]), np.array([[0.0, 1.0, 0.0]]),
-                            np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]))
+    d = axis_position_error(
+        np.array([[0.0, 5.0, 0.2]]),
+        np.array([[0.0, 1.0, 0.0]]),
+        np.zeros((1, 3)),
+        np.array([[1.0, 0.0, 0.0]]),
+    )
     np.testing.assert_allclose(d, [0.2])
 
 

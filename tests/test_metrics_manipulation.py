@@ -17,7 +17,9 @@ def test_prismatic_displacement_known():
     np.testing.assert_array_equal(Rg_s[0, 1], np.eye(3))  # last slot: identity
     pt_slot = np.array([[0, 0, 1, 1]])
     # two points off by 0.2, mean over 4 points
-    assert mm.displacement_error(pts, pt_slot, Rp_s, tp_s, pt_slot, Rg_s, tg_s)[0] == pytest.approx(0.1)
+    assert mm.displacement_error(pts, pt_slot, Rp_s, tp_s, pt_slot, Rg_s, tg_s)[0] == pytest.approx(
+        0.1
+    )
 
 
 def test_revolute_displacement_and_apply():
@@ -27,7 +29,11 @@ def test_revolute_displacement_and_apply():
     np.testing.assert_allclose(moved[0], [[0, 1, 0], [0, 0, 0]], atol=1e-12)
     # pivot offset: turning (2,0,0) 180 deg about z through (1,0,0) gives (0,0,0)
     R2, t2 = mm.rigid_transforms([True], [[0, 0, 1.0]], [[1.0, 0, 0]], [np.pi])
-    np.testing.assert_allclose(mm.apply_transforms(np.array([[[2.0, 0, 0]]]), np.array([[0]]), R2, t2)[0, 0], [0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(
+        mm.apply_transforms(np.array([[[2.0, 0, 0]]]), np.array([[0]]), R2, t2)[0, 0],
+        [0, 0, 0],
+        atol=1e-12,
+    )
     # prediction moves nothing: error sqrt(2) on one of two points
     R_s, t_s, _ = mm.slot_transforms([0], R, t, 1)
     err = mm.displacement_error(pts, np.array([[1, 1]]), R_s, t_s, np.array([[0, 1]]), R_s, t_s)
@@ -35,8 +41,14 @@ def test_revolute_displacement_and_apply():
 
 
 def test_success_thresholds():
-    assert mm.state_success(np.array([9.9, 10.0, 0.049, 0.05]), [True, True, False, False]).tolist() == [True, False, True, False]
-    assert mm.position_success(np.array([0.2, 0.3, 9.0]), [True, True, False]).tolist() == [True, False, True]
+    assert mm.state_success(
+        np.array([9.9, 10.0, 0.049, 0.05]), [True, True, False, False]
+    ).tolist() == [True, False, True, False]
+    assert mm.position_success(np.array([0.2, 0.3, 9.0]), [True, True, False]).tolist() == [
+        True,
+        False,
+        True,
+    ]
 
 
 def _truth():
@@ -46,9 +58,14 @@ def _truth():
     pts = rng.uniform(-0.5, 0.5, (2, 8, 3))
     lab = np.array([[0] * 4 + [1] * 4, [0] * 4 + [2] * 4])
     return TruthBatch(
-        points=pts, point_part=lab, cmd_sample=np.array([0, 1]), cmd_point_index=np.array([4, 5]),
-        cmd_part_id=np.array([1, 2]), cmd_joint_type=np.array([0, 1]),
-        cmd_axis=np.array([[0, 0, 1.0], [1.0, 0, 0]]), cmd_pivot=np.array([[0, 0, 0], [np.nan] * 3]),
+        points=pts,
+        point_part=lab,
+        cmd_sample=np.array([0, 1]),
+        cmd_point_index=np.array([4, 5]),
+        cmd_part_id=np.array([1, 2]),
+        cmd_joint_type=np.array([0, 1]),
+        cmd_axis=np.array([[0, 0, 1.0], [1.0, 0, 0]]),
+        cmd_pivot=np.array([[0, 0, 0], [np.nan] * 3]),
         cmd_motion=np.array([np.pi / 2, -0.2]),
     )
 
@@ -56,9 +73,13 @@ def _truth():
 def _exact(truth, flip=False):
     s = -1.0 if flip else 1.0
     return PredictionBatch(
-        answered=np.ones(2, bool), point_part=np.where(truth.point_part > 0, truth.point_part + 3, 0),
-        cmd_answered=np.ones(2, bool), cmd_joint_type=truth.cmd_joint_type.copy(),
-        cmd_axis=s * truth.cmd_axis, cmd_pivot=truth.cmd_pivot.copy(), cmd_motion=s * truth.cmd_motion,
+        answered=np.ones(2, bool),
+        point_part=np.where(truth.point_part > 0, truth.point_part + 3, 0),
+        cmd_answered=np.ones(2, bool),
+        cmd_joint_type=truth.cmd_joint_type.copy(),
+        cmd_axis=s * truth.cmd_axis,
+        cmd_pivot=truth.cmd_pivot.copy(),
+        cmd_motion=s * truth.cmd_motion,
     )
 
 
@@ -104,7 +125,10 @@ def test_nan_fields_are_penalised_one_by_one():
     c = score_batch(t, p).command
     assert c["position_D"][0] == 1.0 and c["axis_deg"][0] == pytest.approx(0, abs=1e-5)
     assert c["penalised_pivot"].tolist() == [True, False]
-    assert c["motion_error"][1] == pytest.approx(0.2) and c["penalised_motion"].tolist() == [False, True]
+    assert c["motion_error"][1] == pytest.approx(0.2) and c["penalised_motion"].tolist() == [
+        False,
+        True,
+    ]
     assert c["type_correct"].tolist() == [True, False]
     p2 = _exact(t)
     p2.cmd_axis[0] = 0.0
@@ -115,8 +139,12 @@ def test_nan_fields_are_penalised_one_by_one():
 def test_given_manipulated_cloud_is_used():
     t = _truth()
     p = _exact(t)
-    R, tt = mm.rigid_transforms(t.cmd_joint_type == 0, t.cmd_axis, np.nan_to_num(t.cmd_pivot), t.cmd_motion)
-    cloud = mm.apply_transforms(t.points, np.where(t.point_part > 0, np.arange(2)[:, None], -1), R, tt)
+    R, tt = mm.rigid_transforms(
+        t.cmd_joint_type == 0, t.cmd_axis, np.nan_to_num(t.cmd_pivot), t.cmd_motion
+    )
+    cloud = mm.apply_transforms(
+        t.points, np.where(t.point_part > 0, np.arange(2)[:, None], -1), R, tt
+    )
     cloud[1] += [0.0, 0.0, 0.5]  # shape 1: every point 0.5 off
     p.manipulated, p.has_manipulated = cloud, np.ones(2, bool)
     s = score_batch(t, p).sample

@@ -64,7 +64,8 @@ def test_one_spurious_extra_part():
 
 
 def test_hungarian_matched_iou():
-    # true 1, 2 of 10 points; pred a = all of 1 + half of 2 (IoU 2/3, 1/3), b = other half of 2 (0.5).
+    # true 1, 2 of 10 points; pred a = all of 1 + half of 2 (IoU 2/3, 1/3),
+    # b = other half of 2 (IoU 0.5).
     gt = np.repeat([0, 1, 2], 10)
     pred = gt.copy()
     pred[gt == 1] = 4
@@ -84,7 +85,10 @@ def test_batch_equals_one_by_one_and_many_labels_path():
     assert cm.pred_ids.shape[1] <= 4  # compacted per shape
     ap = seg.per_shape_ap(c, seg.iou_matrix(c))
     ap_many = seg.per_shape_ap(cm, seg.iou_matrix(cm))
-    one = [seg.per_shape_ap(cc := seg.confusion(pred[i:i + 1], gt[i:i + 1]), seg.iou_matrix(cc))[0] for i in range(30)]
+    one = [
+        seg.per_shape_ap(cc := seg.confusion(pred[i : i + 1], gt[i : i + 1]), seg.iou_matrix(cc))[0]
+        for i in range(30)
+    ]
     np.testing.assert_allclose(ap, one)
     np.testing.assert_allclose(ap_many, one)
 
@@ -117,5 +121,8 @@ def test_dataset_ap_greedy_is_one_to_one():
     pred = [[0, 0, 2, 2, 2, 4]]  # part 2 IoU 0.75, part 4 IoU 0.25: one TP, one FP at 0.5
     ap = _dataset_ap(pred, gt)
     assert ap[-1] == pytest.approx(1.0)  # TP ranked first (id 2 < 4), recall 1 at precision 1
-    assert seg.dataset_average_precision(np.zeros(0), np.zeros((0, 10), bool), 3).tolist() == [0.0] * 10
+    assert (
+        seg.dataset_average_precision(np.zeros(0), np.zeros((0, 10), bool), 3).tolist()
+        == [0.0] * 10
+    )
     assert np.isnan(seg.dataset_average_precision(np.zeros(0), np.zeros((0, 10), bool), 0)).all()

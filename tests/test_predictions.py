@@ -16,7 +16,9 @@ from synthetic import write_split  # noqa: E402
 
 @pytest.fixture()
 def data(tmp_path):
-    return write_split(tmp_path / "data.h5", per_category=1, n=16, categories=["cabinet", "storage"])
+    return write_split(
+        tmp_path / "data.h5", per_category=1, n=16, categories=["cabinet", "storage"]
+    )
 
 
 def test_round_trip(tmp_path, data):
@@ -27,8 +29,13 @@ def test_round_trip(tmp_path, data):
     cloud = np.ones((16, 3))
     with PredictionWriter(out, info, method="m", settings={"k": 1}) as w:
         w.add(ids[1], labels, [CommandPrediction("prismatic", [1, 0, 0], None, 0.1)])
-        w.add(ids[0], labels * 2, [CommandPrediction(0, [0, 0, 2.0], [0.1, 0.2, 0.3], -0.5)],
-              part_confidence={2: 0.7, 4: 0.2}, manipulated_points=cloud)
+        w.add(
+            ids[0],
+            labels * 2,
+            [CommandPrediction(0, [0, 0, 2.0], [0.1, 0.2, 0.3], -0.5)],
+            part_confidence={2: 0.7, 4: 0.2},
+            manipulated_points=cloud,
+        )
     assert not list(tmp_path.glob(".pred.h5.partial-*"))
     with open_predictions(out) as p:
         assert p.info.method == "m" and p.info.settings == {"k": 1}
@@ -63,10 +70,22 @@ def test_interrupted_write_leaves_nothing(tmp_path, data):
     [
         (lambda w: w.add("a", np.zeros(15), []), "expected point_part of shape (16,), got (15,)"),
         (lambda w: w.add("a", -np.ones(16), []), "expected point_part in 0..32767, got -1"),
-        (lambda w: w.add("a", np.zeros(16), [CommandPrediction("screw", [1, 0, 0], None, 0)]), "expected joint_type"),
-        (lambda w: w.add("a", np.zeros(16), [CommandPrediction(0, [1, 0], None, 0)]), "expected axis and pivot of shape (3,)"),
-        (lambda w: w.add("a", np.zeros(16), [], part_confidence={0: 1.0}), "expected part_confidence"),
-        (lambda w: w.add("a", np.zeros(16), [], manipulated_points=np.zeros((3, 3))), "expected manipulated_points"),
+        (
+            lambda w: w.add("a", np.zeros(16), [CommandPrediction("screw", [1, 0, 0], None, 0)]),
+            "expected joint_type",
+        ),
+        (
+            lambda w: w.add("a", np.zeros(16), [CommandPrediction(0, [1, 0], None, 0)]),
+            "expected axis and pivot of shape (3,)",
+        ),
+        (
+            lambda w: w.add("a", np.zeros(16), [], part_confidence={0: 1.0}),
+            "expected part_confidence",
+        ),
+        (
+            lambda w: w.add("a", np.zeros(16), [], manipulated_points=np.zeros((3, 3))),
+            "expected manipulated_points",
+        ),
         (lambda w: (w.add("a", np.zeros(16), []), w.add("a", np.zeros(16), [])), "duplicate"),
     ],
 )

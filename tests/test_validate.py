@@ -70,17 +70,41 @@ def test_not_a_file_not_hdf5_truncated(files, tmp_path):
 @pytest.mark.parametrize(
     ("edit", "field", "text"),
     [
-        (lambda f: f.attrs.__setitem__("format", "other"), "format", "expected 'cartbench-predictions', got 'other'"),
+        (
+            lambda f: f.attrs.__setitem__("format", "other"),
+            "format",
+            "expected 'cartbench-predictions', got 'other'",
+        ),
         (lambda f: f.attrs.__setitem__("format_version", 9), "format_version", "expected 1, got 9"),
         (lambda f: f.attrs.__setitem__("complete", False), "complete", "half-written"),
-        (lambda f: f.attrs.__delitem__("method"), "method", "expected the root attribute, got none"),
+        (
+            lambda f: f.attrs.__delitem__("method"),
+            "method",
+            "expected the root attribute, got none",
+        ),
         (lambda f: f.attrs.__setitem__("num_points", "16"), "num_points", "expected int, got str"),
-        (lambda f: f.attrs.__setitem__("settings", "{oops"), "settings", "expected JSON, got invalid JSON"),
+        (
+            lambda f: f.attrs.__setitem__("settings", "{oops"),
+            "settings",
+            "expected JSON, got invalid JSON",
+        ),
         (lambda f: f.attrs.__setitem__("settings", "[1]"), "settings", "expected a JSON object"),
-        (lambda f: f.attrs.__setitem__("method", " "), "method", "expected a non-empty method name"),
-        (lambda f: f.attrs.__setitem__("data_fingerprint", "sha256:00"), "data_fingerprint", "got sha256:00"),
+        (
+            lambda f: f.attrs.__setitem__("method", " "),
+            "method",
+            "expected a non-empty method name",
+        ),
+        (
+            lambda f: f.attrs.__setitem__("data_fingerprint", "sha256:00"),
+            "data_fingerprint",
+            "got sha256:00",
+        ),
         (lambda f: f.attrs.__setitem__("num_points", 17), "num_points", "expected 16, got 17"),
-        (lambda f: f.attrs.__setitem__("num_samples", 3), "num_samples", "expected 8 (rows of samples/sample_id), got 3"),
+        (
+            lambda f: f.attrs.__setitem__("num_samples", 3),
+            "num_samples",
+            "expected 8 (rows of samples/sample_id), got 3",
+        ),
     ],
 )
 def test_attribute_messages(files, tmp_path, edit, field, text):
@@ -93,21 +117,64 @@ def test_attribute_messages(files, tmp_path, edit, field, text):
     ("edit", "field", "text"),
     [
         (lambda f: f.__delitem__("parts"), "parts/", "expected the group, got none"),
-        (lambda f: f.__delitem__("commands/motion"), "commands/motion", "expected the dataset, got none"),
-        (lambda f: (f.__delitem__("commands/motion"), f.create_group("commands/motion")), "commands/motion",
-         "expected a dataset stored in this file, got HardLink"),
-        (lambda f: (f.__delitem__("commands/motion"), f.__setitem__("commands/motion", h5py.ExternalLink("/etc/x.h5", "/m"))),
-         "commands/motion", "got ExternalLink"),
-        (lambda f: _replace(f, "samples/point_part", np.zeros((4, N), np.float32)), "samples/point_part", "expected int16, got dtype float32"),
-        (lambda f: _replace(f, "samples/point_part", np.zeros((4, N), np.int32)), "samples/point_part", "expected int16, got int32"),
-        (lambda f: _replace(f, "samples/sample_id", np.arange(4)), "samples/sample_id", "expected strings"),
-        (lambda f: _replace(f, "commands/axis", np.zeros((5, 3), "S4")), "commands/axis", "expected floats"),
-        (lambda f: _replace(f, "samples/point_part", np.zeros((4, N + 1), np.int16)), "samples/point_part",
-         f"expected shape (rows, {N}) got (4, {N + 1})"),
-        (lambda f: _replace(f, "commands/motion", np.zeros(3)), "commands/motion", "expected 9 rows like the rest of commands/, got 3"),
-        (lambda f: (f.__delitem__("samples/point_part"),
-                    f.create_dataset("samples/point_part", shape=(10**9, N), dtype=np.int16, chunks=(1, N))),
-         "samples/point_part", "refused before reading"),
+        (
+            lambda f: f.__delitem__("commands/motion"),
+            "commands/motion",
+            "expected the dataset, got none",
+        ),
+        (
+            lambda f: (f.__delitem__("commands/motion"), f.create_group("commands/motion")),
+            "commands/motion",
+            "expected a dataset stored in this file, got HardLink",
+        ),
+        (
+            lambda f: (
+                f.__delitem__("commands/motion"),
+                f.__setitem__("commands/motion", h5py.ExternalLink("/etc/x.h5", "/m")),
+            ),
+            "commands/motion",
+            "got ExternalLink",
+        ),
+        (
+            lambda f: _replace(f, "samples/point_part", np.zeros((4, N), np.float32)),
+            "samples/point_part",
+            "expected int16, got dtype float32",
+        ),
+        (
+            lambda f: _replace(f, "samples/point_part", np.zeros((4, N), np.int32)),
+            "samples/point_part",
+            "expected int16, got int32",
+        ),
+        (
+            lambda f: _replace(f, "samples/sample_id", np.arange(4)),
+            "samples/sample_id",
+            "expected strings",
+        ),
+        (
+            lambda f: _replace(f, "commands/axis", np.zeros((5, 3), "S4")),
+            "commands/axis",
+            "expected floats",
+        ),
+        (
+            lambda f: _replace(f, "samples/point_part", np.zeros((4, N + 1), np.int16)),
+            "samples/point_part",
+            f"expected shape (rows, {N}) got (4, {N + 1})",
+        ),
+        (
+            lambda f: _replace(f, "commands/motion", np.zeros(3)),
+            "commands/motion",
+            "expected 9 rows like the rest of commands/, got 3",
+        ),
+        (
+            lambda f: (
+                f.__delitem__("samples/point_part"),
+                f.create_dataset(
+                    "samples/point_part", shape=(10**9, N), dtype=np.int16, chunks=(1, N)
+                ),
+            ),
+            "samples/point_part",
+            "refused before reading",
+        ),
     ],
 )
 def test_dataset_messages(files, tmp_path, edit, field, text):
@@ -126,6 +193,7 @@ def test_coverage_lists_ids(files, tmp_path):
         ids[1] = "bogus/x/000001"
         ids[2] = ids[0]
         _replace(f, "samples/sample_id", np.array(ids, dtype=object), dtype=h5py.string_dtype())
+
     rep = _broken(files, tmp_path, edit)
     _has(rep, "error", "bogus/x/000001", "expected an id of the data file")
     _has(rep, "error", "expected each sample once, got rows 0 and 2")
@@ -145,10 +213,17 @@ def test_label_and_command_messages(files, tmp_path):
         k = f["commands/command_index"][()]
         k[1] = 1  # sample row 1 (cabinet, command rows 1-2): index 1 twice
         f["commands/command_index"][...] = k
+
     rep = _broken(files, tmp_path, edit)
     ids = _ids(h5py.File(files[2], "r"))
     _has(rep, "error", ids[0], "samples/point_part", "expected part ids >= 0 (0 = static), got -2")
-    _has(rep, "error", ids[0], "commands/joint_type", "expected 0 (revolute) or 1 (prismatic) in command 0, got 5")
+    _has(
+        rep,
+        "error",
+        ids[0],
+        "commands/joint_type",
+        "expected 0 (revolute) or 1 (prismatic) in command 0, got 5",
+    )
     _has(rep, "error", ids[1], "commands/command_index", "expected each command_index once")
 
 
@@ -160,6 +235,7 @@ def test_command_count_index_and_row(files, tmp_path):
         r = f["commands/sample_row"][()]
         r[-1] = 99
         f["commands/sample_row"][...] = r
+
     rep = _broken(files, tmp_path, edit)
     _has(rep, "error", "commands/command_index", "expected command_index in 0..1, got 4")
     _has(rep, "error", "commands/sample_row", "expected a row in 0..7, got 99")
@@ -181,10 +257,13 @@ def test_non_finite_values_are_warnings(files, tmp_path):
         m = f["commands/motion"][()]
         m[3] = np.inf
         f["commands/motion"][...] = m
+
     rep = _broken(files, tmp_path, edit)
     assert rep.ok and not rep.ok_strict
     _has(rep, "warning", "commands/axis", "expected a finite axis in command 0")
-    _has(rep, "warning", "commands/axis", "expected an axis of norm > 1e-09 in command 0, got norm 0")
+    _has(
+        rep, "warning", "commands/axis", "expected an axis of norm > 1e-09 in command 0, got norm 0"
+    )
     _has(rep, "warning", "commands/pivot", "expected a finite pivot for a revolute prediction")
     _has(rep, "warning", "commands/motion", "expected a finite motion", "got inf")
     data, _, _ = files
@@ -196,9 +275,14 @@ def test_confidence_and_manipulated_messages(files, tmp_path):
     def edit(f):
         _replace(f, "parts/sample_row", np.array([0, 0, 1, 99]), maxshape=(None,))
         _replace(f, "parts/part_id", np.array([11, 11, 0, 1], np.int16), maxshape=(None,))
-        _replace(f, "parts/confidence", np.array([0.5, np.nan, 1.0, 1.0], np.float32), maxshape=(None,))
+        _replace(
+            f, "parts/confidence", np.array([0.5, np.nan, 1.0, 1.0], np.float32), maxshape=(None,)
+        )
         _replace(f, "manipulated/sample_row", np.array([2, 2]), maxshape=(None,))
-        _replace(f, "manipulated/points", np.full((2, N, 3), np.nan, np.float32), maxshape=(None, N, 3))
+        _replace(
+            f, "manipulated/points", np.full((2, N, 3), np.nan, np.float32), maxshape=(None, N, 3)
+        )
+
     rep = _broken(files, tmp_path, edit)
     _has(rep, "error", "parts/sample_row", "expected a row in 0..7, got 99")
     _has(rep, "error", "parts/part_id", "expected a movable part id >= 1, got 0")

@@ -1,7 +1,9 @@
 """PointNet++ (SSG, Qi et al. 2017) in pure PyTorch: FPS, ball query, set abstraction, propagation.
 
-- Farthest point sampling uses ``fpsample`` (exact FPS, much faster than a torch loop on CPU;
-  project note on CPU feasibility, Sec. 4) and always starts from point 0, so it is deterministic.
+- Farthest point sampling uses ``fpsample.fps_sampling`` (exact vanilla FPS in C++, ~3 ms for
+  2048 -> 512 points, far faster than a torch loop on CPU) and always starts from point 0, so it
+  is deterministic. (fpsample's bucket variants are faster still but do not honour ``start_idx``
+  and differ from vanilla FPS, so they are not used.)
 - Ball query is ``torch.cdist`` + ``topk``: the ``nsample`` nearest points within ``radius``;
   slots beyond the points found repeat the nearest one (the centroid itself when it is a cloud
   point), the reference CUDA kernel's padding rule up to the order of the found points.
@@ -29,10 +31,7 @@ def farthest_point_sample(xyz: torch.Tensor, npoint: int) -> torch.Tensor:
     pts = xyz.detach().cpu().numpy().astype(np.float32)
     out = np.empty((b, npoint), np.int64)
     for i in range(b):
-        if npoint == n:
-            out[i] = np.arange(n)
-        else:
-            out[i] = fpsample.bucket_fps_kdline_sampling(pts[i], npoint, h=5, start_idx=0)
+        out[i] = np.arange(n) if npoint == n else fpsample.fps_sampling(pts[i], npoint, start_idx=0)
     return torch.from_numpy(out).to(xyz.device)
 
 

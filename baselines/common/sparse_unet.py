@@ -37,7 +37,7 @@ _RANGE = 1 << 15
 
 def _keys(coords: torch.Tensor) -> torch.Tensor:
     """One int64 key per (batch, i, j, k) row; order of keys = lexicographic order of rows."""
-    c = coords + torch.tensor([0, _SHIFT, _SHIFT, _SHIFT], dtype=coords.dtype)
+    c = coords + coords.new_tensor([0, _SHIFT, _SHIFT, _SHIFT])
     return ((c[:, 0] * _RANGE + c[:, 1]) * _RANGE + c[:, 2]) * _RANGE + c[:, 3]
 
 
@@ -75,7 +75,7 @@ class SparseLevel:
             r = kernel // 2
             pairs = []
             for o, (di, dj, dk) in enumerate(itertools.product(range(-r, r + 1), repeat=3)):
-                off = torch.tensor([0, di, dj, dk], dtype=self.coords.dtype)
+                off = self.coords.new_tensor([0, di, dj, dk])
                 src = self.lookup(self.coords + off)
                 out_rows = torch.nonzero(src >= 0).squeeze(1)
                 pairs.append((o, src[out_rows], out_rows))
@@ -106,9 +106,10 @@ class SparseHierarchy:
             coarse = torch.cat([c[:, :1], coarse_xyz], dim=1)
             keys = _keys(coarse)
             uniq, inverse = torch.unique(keys, sorted=True, return_inverse=True)
-            first = torch.full((len(uniq),), len(keys), dtype=torch.long)
-            first.scatter_reduce_(0, inverse, torch.arange(len(keys)), reduce="amin")
-            lvl = SparseLevel(coarse[first], uniq, torch.arange(len(uniq)), uniq)
+            first = torch.full((len(uniq),), len(keys), dtype=torch.long, device=c.device)
+            first.scatter_reduce_(0, inverse, torch.arange(len(keys), device=c.device),
+                                  reduce="amin")
+            lvl = SparseLevel(coarse[first], uniq, torch.arange(len(uniq), device=c.device), uniq)
             levels.append(lvl)
             parents.append(inverse)
             offsets.append(rem[:, 0] * 4 + rem[:, 1] * 2 + rem[:, 2])
@@ -267,10 +268,11 @@ def voxelize(points: torch.Tensor, voxel_size: float) -> Voxelized:
     if ijk.numel() and int(ijk.abs().max()) >= _SHIFT:
         raise ValueError(f"points reach {float(points.abs().max()):.3g}, beyond the voxel grid "
                          f"({_SHIFT} voxels of {voxel_size} from the origin)")
-    batch = torch.arange(b).repeat_interleave(n).unsqueeze(1)
+    dev = points.device
+    batch = torch.arange(b, device=dev).repeat_interleave(n).unsqueeze(1)
     coords = torch.cat([batch, ijk], dim=1)
     uniq, inverse, counts = torch.unique(_keys(coords), sorted=True, return_inverse=True,
                                          return_counts=True)
-    first = torch.full((len(uniq),), len(inverse), dtype=torch.long)
-    first.scatter_reduce_(0, inverse, torch.arange(len(inverse)), reduce="amin")
+    first = torch.full((len(uniq),), len(inverse), dtype=torch.long, device=dev)
+    first.scatter_reduce_(0, inverse, torch.arange(len(inverse), device=dev), reduce="amin")
     return Voxelized(coords[first], inverse, counts, voxel_size)

@@ -22,8 +22,8 @@ import numpy as np
 
 from baselines.oracle.method import truth_prediction
 from cartbench.errors import CartbenchError
-from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
 from cartbench.predictions.writer import CommandPrediction
+from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
 
 
 def random_perpendicular(g: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -54,7 +54,8 @@ class NoisyOracleMethod(Predictor):
         for key, value in self.config.items():
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise CartbenchError(
-                    f"method {self.name!r}: expected {key} to be a finite number >= 0, got {value!r}"
+                    f"method {self.name!r}: expected {key} to be a finite number >= 0, "
+                    f"got {value!r}"
                 )
         if self.config["tilt_deg"] > 90:
             raise CartbenchError(

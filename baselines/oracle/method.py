@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
 from cartbench.predictions.writer import CommandPrediction
+from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
 
 
 def truth_prediction(sample: InputSample) -> SamplePredictionOut:

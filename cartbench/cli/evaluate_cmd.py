@@ -1,4 +1,4 @@
-"""``cartbench evaluate PRED --data FILE``: Tables 1-3 of a prediction file, JSON and per-sample rows."""
+"""``cartbench evaluate PRED --data FILE``: Tables 1-3, JSON and per-sample rows of predictions."""
 
 from __future__ import annotations
 
@@ -11,13 +11,25 @@ HELP = "score a prediction file against a labelled data file and print Tables 1-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("pred", help="prediction file (cartbench-predictions HDF5)")
     parser.add_argument("--data", required=True, help="labelled data file (kind full or private)")
-    parser.add_argument("--json", metavar="OUT", help="write every table cell and its provenance as JSON")
-    parser.add_argument("--csv", "--rows", dest="rows", metavar="OUT",
-                        help="write per-sample rows to OUT and per-command rows to OUT's "
-                        "<stem>.commands<ext> (Parquet for .parquet, else CSV)")
-    parser.add_argument("--paper", action="store_true", help="print the paper's numbers beside ours")
-    parser.add_argument("--table3", action="store_true",
-                        help="print Table 3 (default: only for the unseen-category split)")
+    parser.add_argument(
+        "--json", metavar="OUT", help="write every table cell and its provenance as JSON"
+    )
+    parser.add_argument(
+        "--csv",
+        "--rows",
+        dest="rows",
+        metavar="OUT",
+        help="write per-sample rows to OUT and per-command rows to OUT's "
+        "<stem>.commands<ext> (Parquet for .parquet, else CSV)",
+    )
+    parser.add_argument(
+        "--paper", action="store_true", help="print the paper's numbers beside ours"
+    )
+    parser.add_argument(
+        "--table3",
+        action="store_true",
+        help="print Table 3 (default: only for the unseen-category split)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

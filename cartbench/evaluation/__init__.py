@@ -7,4 +7,11 @@
 from cartbench.evaluation.evaluate import EvaluationResult, evaluate, write_rows
 from cartbench.evaluation.report import build_report, render_text, write_json
 
-__all__ = ["EvaluationResult", "build_report", "evaluate", "render_text", "write_json", "write_rows"]
+__all__ = [
+    "EvaluationResult",
+    "build_report",
+    "evaluate",
+    "render_text",
+    "write_json",
+    "write_rows",
+]

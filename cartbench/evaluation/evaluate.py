@@ -28,7 +28,7 @@ from cartbench.predictions.validate import DataInputs
 
 @dataclass
 class EvaluationResult:
-    """Rows and provenance of one evaluation; tables are built by :mod:`cartbench.evaluation.tables`."""
+    """Rows and provenance of one evaluation (tables: :mod:`cartbench.evaluation.tables`)."""
 
     commands: pd.DataFrame
     samples: pd.DataFrame

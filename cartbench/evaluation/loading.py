@@ -60,8 +60,8 @@ def align(data, pred) -> Alignment:
 def iter_batches(
     data, pred, alignment: Alignment, chunk: int = 512
 ) -> Iterator[tuple[int, int, int, int, TruthBatch, PredictionBatch]]:
-    """Yield ``(a, b, ca, cb, truth, pred)`` for data sample rows ``a:b`` and command rows ``ca:cb``,
-    with sample rows local to the chunk."""
+    """Yield ``(a, b, ca, cb, truth, pred)`` for data sample rows ``a:b`` and command rows
+    ``ca:cb``, with sample rows local to the chunk."""
     cmds = data.table("commands")
     cs = np.asarray(cmds["sample_row"], np.int64)
     pc = pred.table("commands")
@@ -101,9 +101,9 @@ def iter_batches(
         take = np.where(c_ok, crow, 0)
         n_pc = len(pc["sample_row"])
 
-        def col(name, shape, fill, dtype, take=take, c_ok=c_ok, n_pc=n_pc):
+        def col(name, shape, fill, dtype, take=take, c_ok=c_ok, n_pc=n_pc, n_rows=cb - ca):
             if n_pc == 0:
-                return np.full((cb - ca, *shape), fill, dtype)
+                return np.full((n_rows, *shape), fill, dtype)
             v = np.asarray(pc[name])[take].astype(dtype)
             return np.where(c_ok.reshape(-1, *([1] * len(shape))), v, fill)
 

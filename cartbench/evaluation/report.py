@@ -28,9 +28,11 @@ def _unit(key: str) -> str:
 
 def _grid(title: str, header: list[str], rows: list[list[str]]) -> str:
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
-    line = lambda r: "  ".join(
-        c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths, strict=True))
-    )  # noqa: E731
+
+    def line(r: list[str]) -> str:
+        cells = zip(r, widths, strict=True)
+        return "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(cells))
+
     sep = "-" * len(line(header))
     return "\n".join([title, sep, line(header), sep, *(line(r) for r in rows), sep])
 
@@ -71,7 +73,9 @@ def render_table1(result: EvaluationResult, t1: dict, paper: bool) -> str:
                         _fmt(v, "deg" if c.startswith("revolute/") else "D2")
                         for v, c in zip(pv, cols, strict=True)
                     ]
-                    pavg = f"{_fmt(ref['motion']['avg_revolute_deg'].get(method), 'deg')} ({_fmt(ref['motion']['avg_prismatic'].get(method), 'D2')})"
+                    rev_avg = ref["motion"]["avg_revolute_deg"].get(method)
+                    pri_avg = ref["motion"]["avg_prismatic"].get(method)
+                    pavg = f"{_fmt(rev_avg, 'deg')} ({_fmt(pri_avg, 'D2')})"
                 else:
                     pv_s = [_fmt(v, unit) for v in pv]
                     pavg = _fmt(values[0], unit)
@@ -157,7 +161,8 @@ def render_text(
         f"data: {d.get('file')} (split {d.get('split')}, {d.get('num_samples')} samples, "
         f"fingerprint {d.get('fingerprint')})",
         f"metric config: {result.metric_config['name']}  cartbench {result.cartbench_version}",
-        "lengths in D = rest bounding-box diagonal; '-' = no samples; paper lengths are in the paper's units"
+        "lengths in D = rest bounding-box diagonal; '-' = no samples; "
+        "paper lengths are in the paper's units"
         if paper
         else "lengths in D = rest bounding-box diagonal; '-' = no samples",
         _penalised_line(result),

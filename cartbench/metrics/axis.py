@@ -50,7 +50,7 @@ def axis_position_error(
     g: np.ndarray,
     parallel_tol: float = PARALLEL_TOL,
 ) -> np.ndarray:
-    """Distance between the predicted axis line (``p_u``, ``u``) and the true one (``p_g``, ``g``), in D.
+    """Distance from the predicted axis line (``p_u``, ``u``) to the true (``p_g``, ``g``), in D.
 
     ``|(p_g - p_u).(u x g)| / |u x g|`` for skew or crossing lines; when ``|u x g| < parallel_tol``
     (parallel or anti-parallel, directions normalised first) the point-to-line distance

@@ -237,11 +237,15 @@ def score_batch(truth: TruthBatch, pred: PredictionBatch, chunk: int = 1024) -> 
         if pred.manipulated is not None and pred.has_manipulated is not None:
             given = np.asarray(pred.has_manipulated[a:b], bool) & answered[a:b]
             if given.any():
-                true_cloud = mm.apply_transforms(pts[given], np.where(gc[given] >= 0, gc[given] + ca, -1), R_gt, t_gt)
+                true_cloud = mm.apply_transforms(
+                    pts[given], np.where(gc[given] >= 0, gc[given] + ca, -1), R_gt, t_gt
+                )
                 cloud = np.asarray(pred.manipulated[a:b][given], np.float64)
                 err = mm.cloud_displacement_error(np.nan_to_num(cloud, nan=np.inf), true_cloud)
                 # A non-finite given cloud falls back to "nothing moved" (a penalty).
-                fallback = mm.cloud_displacement_error(np.asarray(pts[given], np.float64), true_cloud)
+                fallback = mm.cloud_displacement_error(
+                    np.asarray(pts[given], np.float64), true_cloud
+                )
                 disp[given] = np.where(np.isfinite(err), err, fallback)
         out["displacement_D"][a:b] = disp
     penalised_cmd = (

@@ -29,7 +29,8 @@ _CONFIG = {
     "name": METRIC_CONFIG_NAME,
     "version": METRIC_CONFIG_VERSION,
     "units": {"length": "D (rest bounding-box diagonal)", "angle": "deg", "fraction": "%"},
-    "scored_joint_type": "ground truth (Ditto convention): axis, position and motion errors use the true joint type",
+    "scored_joint_type": "ground truth (Ditto convention): axis, position and motion errors use "
+    "the true joint type",
     "axis_direction": {
         "formula": "degrees(arccos(clip(|u.g|, 0, 1)))",
         "min_axis_norm": MIN_AXIS_NORM,
@@ -40,7 +41,8 @@ _CONFIG = {
         "joints": "revolute",
     },
     "pivot_line": {
-        "formula": "|(p_g' - p_u) x u|, p_g' = true pivot moved to its line's point nearest the origin",
+        "formula": "|(p_g' - p_u) x u|, p_g' = true pivot moved to its line's point nearest "
+        "the origin",
         "joints": "revolute",
     },
     "motion": {
@@ -48,7 +50,8 @@ _CONFIG = {
         "geodesic": "arccos(clip((trace(R_pred R_gt^T) - 1) / 2, -1, 1)), revolute, deg",
     },
     "segmentation": {
-        "per_shape_ap": "RPM-Net ComputeAP, static part included, shape without movable predicted point scores 0",
+        "per_shape_ap": "RPM-Net ComputeAP, static part included, shape without movable "
+        "predicted point scores 0",
         "thresholds": list(AP_THRESHOLDS),
         "threshold_rule": "IoU > t (strict)",
         "dataset_ap": {
@@ -59,7 +62,8 @@ _CONFIG = {
             "interpolation": "all-point precision envelope",
             "reported": ["AP50", "AP[.50:.95]"],
         },
-        "matched_iou": "Hungarian matching of movable parts, mean over true movable parts (unmatched 0)",
+        "matched_iou": "Hungarian matching of movable parts, mean over true movable parts "
+        "(unmatched 0)",
     },
     "success": {
         "state_deg": MOTION_SUCCESS_DEG,
@@ -70,7 +74,8 @@ _CONFIG = {
         "MAO": "MA and (prismatic or position < position_D)",
     },
     "penalties": {
-        "applies_to": "missing samples, missing or non-finite values, axes of norm <= min_axis_norm, unknown joint type",
+        "applies_to": "missing samples, missing or non-finite values, axes of norm <= "
+        "min_axis_norm, unknown joint type",
         "joint_type": "wrong",
         "axis_deg": PENALTY_AXIS_DEG,
         "position_D": PENALTY_POSITION_D,
@@ -80,7 +85,8 @@ _CONFIG = {
         "segmentation": "all points static: per-shape AP 0, matched IoU 0, no instances",
         "displacement": "nothing moves",
     },
-    "aggregation": "mean over command rows in a (joint type, category) column; Avg = mean over columns with rows; "
+    "aggregation": "mean over command rows in a (joint type, category) column; "
+    "Avg = mean over columns with rows; "
     "Table 2: mean per-shape AP over the shapes of a category",
 }
 

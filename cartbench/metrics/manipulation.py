@@ -44,7 +44,7 @@ def rigid_transforms(
 def apply_transforms(
     points: np.ndarray, point_command: np.ndarray, R: np.ndarray, t: np.ndarray
 ) -> np.ndarray:
-    """Move each point ``points[s, i]`` by command ``point_command[s, i]`` (-1: stays), (S, N, 3)."""
+    """Move point ``points[s, i]`` by command ``point_command[s, i]`` (-1: stays), (S, N, 3)."""
     out = np.asarray(points, np.float64).copy()
     moving = point_command >= 0
     c = point_command[moving]
@@ -87,18 +87,22 @@ def displacement_error(
     ``R_* (S, J + 1, 3, 3)``, ``t_* (S, J + 1, 3)`` (see :func:`slot_transforms`; the last slot
     is the identity). ``P' = R x + t`` with the picked slot on each side.
     """
-    x = np.asarray(points, np.float64)
-    xs = (x[:, None, :, 0], x[:, None, :, 1], x[:, None, :, 2])
-    sq = np.zeros(x.shape[:2])
-    ip, ig = pred_slot[:, None, :], gt_slot[:, None, :]
-    # Per output coordinate: each shape's cloud under each of its few transforms (S, J + 1, N),
-    # then the slot each point takes; no per-point 3x3 gathers (slow in NumPy).
-    for k in range(3):
-        yp = t_pred[:, :, k, None] + sum(R_pred[:, :, k, j, None] * xs[j] for j in range(3))
-        yg = t_gt[:, :, k, None] + sum(R_gt[:, :, k, j, None] * xs[j] for j in range(3))
-        d = np.take_along_axis(yp, ip, axis=1)[:, 0] - np.take_along_axis(yg, ig, axis=1)[:, 0]
-        sq += d * d
-    return np.sqrt(sq).mean(axis=1)
+    S, N = gt_slot.shape
+    K = R_pred.shape[1]
+    # One affine map (A, b) = (R_p - R_g, t_p - t_g) per (shape, pred slot, true slot); points
+    # that neither side moves have A = 0, b = 0 and are skipped.
+    A = (R_pred[:, :, None] - R_gt[:, None, :]).reshape(S * K * K, 9)
+    b = (t_pred[:, :, None] - t_gt[:, None, :]).reshape(S * K * K, 3)
+    moving = (pred_slot != K - 1) | (gt_slot != K - 1)
+    srow = np.nonzero(moving)[0]
+    pair = (srow * K + pred_slot[moving]) * K + gt_slot[moving]
+    x = np.asarray(points)[moving].astype(np.float64)
+    Ap, bp = A[pair], b[pair]
+    d0 = Ap[:, 0] * x[:, 0] + Ap[:, 1] * x[:, 1] + Ap[:, 2] * x[:, 2] + bp[:, 0]
+    d1 = Ap[:, 3] * x[:, 0] + Ap[:, 4] * x[:, 1] + Ap[:, 5] * x[:, 2] + bp[:, 1]
+    d2 = Ap[:, 6] * x[:, 0] + Ap[:, 7] * x[:, 1] + Ap[:, 8] * x[:, 2] + bp[:, 2]
+    dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    return np.bincount(srow, weights=dist, minlength=S) / N
 
 
 def cloud_displacement_error(pred_cloud: np.ndarray, true_cloud: np.ndarray) -> np.ndarray:

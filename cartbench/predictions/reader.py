@@ -67,7 +67,8 @@ class PredictionFile:
             a = self._h5.attrs
             if _s(a.get("format", "")) != FORMAT_NAME:
                 raise DataFormatError(
-                    f"{self.path}: expected a {FORMAT_NAME} file, got format {_s(a.get('format', ''))!r}"
+                    f"{self.path}: expected a {FORMAT_NAME} file, "
+                    f"got format {_s(a.get('format', ''))!r}"
                 )
             version = int(a.get("format_version", -1))
             if version != FORMAT_VERSION:

@@ -44,7 +44,7 @@ MIN_AXIS_NORM = 1e-9
 
 @dataclass(frozen=True)
 class ValidationMessage:
-    """One finding: ``level`` is ``"error"`` or ``"warning"``; ``field`` the dataset or attribute."""
+    """One finding: ``level`` ``"error"`` or ``"warning"``; ``field`` the dataset or attribute."""
 
     level: str
     field: str

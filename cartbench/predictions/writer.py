@@ -13,6 +13,7 @@ The file is written under a temporary name in the same folder and renamed into p
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -155,7 +156,8 @@ class PredictionWriter:
             raise DataFormatError(f"{where}: expected integer point_part, got dtype {labels.dtype}")
         if labels.size and (labels.min() < 0 or labels.max() > INT16_MAX):
             raise DataFormatError(
-                f"{where}: expected point_part in 0..{INT16_MAX}, got {labels.min()}..{labels.max()}"
+                f"{where}: expected point_part in 0..{INT16_MAX}, "
+                f"got {labels.min()}..{labels.max()}"
             )
         rows = []
         for k, c in enumerate(commands):
@@ -171,14 +173,16 @@ class PredictionWriter:
             )
             if axis.shape != (3,) or pivot.shape != (3,):
                 raise DataFormatError(
-                    f"{where}: expected axis and pivot of shape (3,) in command {k}, got {axis.shape}, {pivot.shape}"
+                    f"{where}: expected axis and pivot of shape (3,) in command {k}, "
+                    f"got {axis.shape}, {pivot.shape}"
                 )
             rows.append((k, c.type_code(), axis, pivot, float(c.motion)))
         conf_rows = []
         for pid, value in sorted((part_confidence or {}).items()):
             if not 1 <= int(pid) <= INT16_MAX or not math.isfinite(float(value)):
                 raise DataFormatError(
-                    f"{where}: expected part_confidence {{part id 1..{INT16_MAX}: finite}}, got {pid}: {value}"
+                    f"{where}: expected part_confidence {{part id 1..{INT16_MAX}: finite}}, "
+                    f"got {pid}: {value}"
                 )
             conf_rows.append((int(pid), float(value)))
         if manipulated_points is not None:
@@ -248,10 +252,8 @@ class PredictionWriter:
     def abort(self) -> None:
         """Drop the temporary file; nothing is left that could read as complete."""
         self._closed = True
-        try:
+        with contextlib.suppress(Exception):  # the file may already be broken (full disk)
             self._file.close()
-        except Exception:  # noqa: BLE001 - the file may already be broken (full disk)
-            pass
         self._tmp.unlink(missing_ok=True)
 
     def __enter__(self) -> PredictionWriter:

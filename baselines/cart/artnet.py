@@ -1,0 +1,82 @@
+"""Art-Net (Cart Sec. 4.2): part-aware command encoding, PointNet++ features, per-point heads.
+
+For a cloud (B, N, 3) and commands (B, C) with target nodes k, Art-Net returns per command and
+per point (every point is decoded; only the commanded part's points are used, see
+:class:`ArtOutput`):
+
+- ``type_logit`` (B, C, N): > 0 means prismatic;
+- ``prismatic_axis`` (B, C, N, 3), ``revolute_axis`` (B, C, N, 3): unit vectors;
+- ``proj_dir`` (B, C, N, 3) unit ``z`` and ``proj_dist`` (B, C, N) ``d`` >= 0 (D): the point's
+  foot on the revolute axis is ``p + d * z``;
+- ``motion`` (B, C, N): signed motion (rad or D).
+
+The part-aware encoding: the K-dim one-hot of k goes through an MLP (``command_width``) and is
+broadcast to the part's points; concatenated with the PointNet++ point feature it is the fused
+feature every head reads. Each head is an MLP with one hidden layer (README.md: why not one
+linear layer). ``motion_head`` is a separate module so TTSA can adapt it alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from baselines.cart.config import ArtNetConfig
+from baselines.common.pointnet2 import PointNet2Seg, SALevel
+
+
+@dataclass
+class ArtOutput:
+    type_logit: torch.Tensor
+    prismatic_axis: torch.Tensor
+    revolute_axis: torch.Tensor
+    proj_dir: torch.Tensor
+    proj_dist: torch.Tensor
+    motion: torch.Tensor
+
+
+def _head(c_in: int, width: int, c_out: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(c_in, width), nn.ReLU(), nn.Linear(width, c_out))
+
+
+class ArtNet(nn.Module):
+    def __init__(self, cfg: ArtNetConfig, K: int) -> None:
+        super().__init__()
+        self.cfg, self.K = cfg, int(K)
+        levels = [SALevel(lv[0], float(lv[1]), int(lv[2]), tuple(lv[3])) for lv in cfg.sa_levels]
+        self.backbone = PointNet2Seg(3, levels, cfg.fp_widths)
+        self.command_mlp = nn.Sequential(nn.Linear(self.K, cfg.command_width), nn.ReLU())
+        c = self.backbone.out_channels + cfg.command_width
+        w = cfg.head_width
+        self.type_head = _head(c, w, 1)
+        self.prismatic_head = _head(c, w, 3)
+        self.revolute_head = _head(c, w, 7)  # axis (3), projection direction (3), distance (1)
+        self.motion_head = _head(c, w, 1)
+
+    def point_features(self, points: torch.Tensor) -> torch.Tensor:
+        """PointNet++ features (B, N, C) of clouds (B, N, 3)."""
+        return self.backbone(points, points)
+
+    def fuse(self, feats: torch.Tensor, target_node: torch.Tensor) -> torch.Tensor:
+        """Fused features (B, C, N, F) for commands with nodes ``target_node`` (B, C)."""
+        h = self.command_mlp(F.one_hot(target_node.long(), self.K).to(feats.dtype))
+        n = feats.shape[1]
+        f = feats.unsqueeze(1).expand(-1, h.shape[1], -1, -1)
+        return torch.cat([f, h.unsqueeze(2).expand(-1, -1, n, -1)], dim=-1)
+
+    def decode(self, fused: torch.Tensor) -> ArtOutput:
+        rev = self.revolute_head(fused)
+        return ArtOutput(
+            self.type_head(fused).squeeze(-1),
+            F.normalize(self.prismatic_head(fused), dim=-1, eps=1e-6),
+            F.normalize(rev[..., :3], dim=-1, eps=1e-6),
+            F.normalize(rev[..., 3:6], dim=-1, eps=1e-6),
+            F.softplus(rev[..., 6]),
+            self.motion_head(fused).squeeze(-1),
+        )
+
+    def forward(self, points: torch.Tensor, target_node: torch.Tensor) -> ArtOutput:
+        return self.decode(self.fuse(self.point_features(points), target_node))

@@ -1,0 +1,193 @@
+"""Cart's settings and its training recipes (README.md in this folder explains each choice).
+
+All lengths are in D (the rest bounding-box diagonal), angles in radians. A recipe is a complete
+:class:`CartConfig`; ``recipe(name)`` returns a fresh copy and ``CartConfig.from_dict`` /
+``to_dict`` round-trip it through JSON (checkpoints store it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+
+from cartbench.errors import CartbenchError
+
+
+@dataclass(frozen=True)
+class SegNetConfig:
+    """Seg-Net: sparse U-Net over ``voxel_size`` voxels, three MLP heads of width ``head_width``."""
+
+    voxel_size: float = 0.02
+    channels: tuple[int, ...] = (16, 32, 48, 64, 96)
+    reps: int = 1
+    head_width: int = 64
+
+
+@dataclass(frozen=True)
+class ArtNetConfig:
+    """Art-Net: PointNet++ SSG levels ``(npoint, radius, nsample, mlp)``, propagation widths,
+    command-MLP width and per-head hidden width."""
+
+    sa_levels: tuple[tuple, ...] = (
+        (512, 0.1, 32, (32, 32, 64)),
+        (128, 0.2, 32, (64, 64, 128)),
+        (None, 0.0, 0, (128, 256)),
+    )
+    fp_widths: tuple[tuple[int, ...], ...] = ((128, 128), (128, 64), (64, 64))
+    command_width: int = 64
+    head_width: int = 64
+
+
+@dataclass(frozen=True)
+class ClusterConfig:
+    """Part clustering: BFS radius on offset-shifted movable points, smallest kept cluster."""
+
+    radius: float = 0.03
+    min_points: int = 16
+
+
+@dataclass(frozen=True)
+class TTSAConfig:
+    """Test-time State Adaptation: gradient steps and Adam learning rate on the motion head."""
+
+    steps: int = 10
+    lr: float = 1e-3
+
+
+@dataclass(frozen=True)
+class StageConfig:
+    """One training stage: optimiser steps, batch size, Adam learning rate (cosine to 5 %),
+    and a wall-clock cap in minutes (0 = none; a cap that bites makes the result depend on
+    the machine's speed, which the training log records)."""
+
+    steps: int = 1000
+    batch_size: int = 8
+    lr: float = 1e-3
+    max_minutes: float = 0.0
+
+
+@dataclass(frozen=True)
+class CartConfig:
+    segnet: SegNetConfig = field(default_factory=SegNetConfig)
+    artnet: ArtNetConfig = field(default_factory=ArtNetConfig)
+    cluster: ClusterConfig = field(default_factory=ClusterConfig)
+    ttsa: TTSAConfig = field(default_factory=TTSAConfig)
+    seg_train: StageConfig = field(default_factory=StageConfig)
+    art_train: StageConfig = field(default_factory=StageConfig)
+    #: Random rotation about +z applied to each training sample (degrees, full circle = 180).
+    yaw_augment_deg: float = 180.0
+    seed: int = 0
+    recipe: str = "custom"
+
+    def to_dict(self) -> dict:
+        return _lists(asdict(self))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CartConfig:
+        try:
+            return _build(cls, d)
+        except (TypeError, ValueError) as exc:
+            raise CartbenchError(f"invalid Cart configuration: {exc}") from exc
+
+    def with_overrides(self, overrides: dict) -> CartConfig:
+        """Dotted overrides, e.g. ``{"ttsa.steps": 5, "seg_train.steps": 200}``."""
+        d = self.to_dict()
+        for key, value in sorted(overrides.items()):
+            node = d
+            *path, leaf = key.split(".")
+            for p in path:
+                if not isinstance(node.get(p), dict):
+                    raise CartbenchError(f"unknown Cart setting {key!r}")
+                node = node[p]
+            if leaf not in node:
+                raise CartbenchError(f"unknown Cart setting {key!r}; known: {', '.join(sorted(node))}")
+            node[leaf] = value
+        return CartConfig.from_dict(d)
+
+
+def _lists(v):
+    if isinstance(v, dict):
+        return {k: _lists(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_lists(x) for x in v]
+    return v
+
+
+def _tuples(v):
+    if isinstance(v, list):
+        return tuple(_tuples(x) for x in v)
+    return v
+
+
+def _build(cls, d: dict):
+    known = {f.name: f for f in fields(cls)}
+    unknown = sorted(set(d) - set(known))
+    if unknown:
+        raise ValueError(f"unknown field(s) {', '.join(unknown)} of {cls.__name__}")
+    kwargs = {}
+    for name, value in d.items():
+        sub = _NESTED.get((cls, name))
+        kwargs[name] = _build(sub, value) if sub is not None else _tuples(value)
+    return cls(**kwargs)
+
+
+_NESTED = {
+    (CartConfig, "segnet"): SegNetConfig,
+    (CartConfig, "artnet"): ArtNetConfig,
+    (CartConfig, "cluster"): ClusterConfig,
+    (CartConfig, "ttsa"): TTSAConfig,
+    (CartConfig, "seg_train"): StageConfig,
+    (CartConfig, "art_train"): StageConfig,
+}
+
+
+def _default() -> CartConfig:
+    # Sized for a 2-core CPU: about 12 min of Seg-Net and 16 min of Art-Net on the default
+    # preset (2700 training clouds of 2048 points); the caps keep a slower machine in 30 min.
+    return CartConfig(
+        seg_train=StageConfig(steps=2400, batch_size=8, lr=2e-3, max_minutes=12.0),
+        art_train=StageConfig(steps=1800, batch_size=8, lr=1e-3, max_minutes=16.0),
+        recipe="default",
+    )
+
+
+def _paper() -> CartConfig:
+    # GPU scale (--device cuda): wider networks, full-width PointNet++ and many more steps.
+    return CartConfig(
+        segnet=SegNetConfig(voxel_size=0.01, channels=(32, 64, 96, 128, 160, 192), reps=2,
+                            head_width=128),
+        artnet=ArtNetConfig(
+            sa_levels=((1024, 0.05, 32, (64, 64, 128)), (256, 0.1, 64, (128, 128, 256)),
+                       (64, 0.2, 64, (256, 256, 512)), (None, 0.0, 0, (512, 1024))),
+            fp_widths=((256, 256), (256, 256), (256, 128), (128, 128)),
+            command_width=128, head_width=128),
+        seg_train=StageConfig(steps=60000, batch_size=16, lr=1e-3),
+        art_train=StageConfig(steps=60000, batch_size=16, lr=1e-3),
+        recipe="paper",
+    )
+
+
+def _tiny() -> CartConfig:
+    # Tests and smoke runs: seconds, not accuracy.
+    return CartConfig(
+        segnet=SegNetConfig(voxel_size=0.04, channels=(8, 16, 24), reps=1, head_width=32),
+        artnet=ArtNetConfig(
+            sa_levels=((128, 0.2, 16, (16, 32)), (32, 0.4, 16, (32, 64)), (None, 0.0, 0, (64,))),
+            fp_widths=((64,), (32,), (32, 32)), command_width=16, head_width=32),
+        ttsa=TTSAConfig(steps=5, lr=1e-3),
+        seg_train=StageConfig(steps=40, batch_size=4, lr=3e-3),
+        art_train=StageConfig(steps=40, batch_size=4, lr=3e-3),
+        recipe="tiny",
+    )
+
+
+RECIPES = {"default": _default, "paper": _paper, "tiny": _tiny}
+
+
+def recipe(name: str) -> CartConfig:
+    if name not in RECIPES:
+        raise CartbenchError(f"unknown Cart recipe {name!r}; known: {', '.join(sorted(RECIPES))}")
+    return RECIPES[name]()
+
+
+__all__ = ["ArtNetConfig", "CartConfig", "ClusterConfig", "RECIPES", "SegNetConfig",
+           "StageConfig", "TTSAConfig", "recipe", "replace"]

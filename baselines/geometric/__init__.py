@@ -1,0 +1,1 @@
+"""The geometric baseline: no learning, an honest floor (see README.md)."""

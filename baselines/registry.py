@@ -32,6 +32,21 @@ _METHODS: tuple[MethodInfo, ...] = (
         "no learning: region growing from the command point, PCA panel, hinge on the edge "
         "nearest the body, state assumed closed",
     ),
+    MethodInfo(
+        "cart",
+        "baselines.cart.method:CartMethod",
+        "single",
+        "Cart (CVPR 2023): sparse-U-Net Seg-Net clusters parts, PointNet++ Art-Net "
+        "with part-aware command encoding votes joints and motion, TTSA refines motion",
+        trainable=True,
+    ),
+    MethodInfo(
+        "cart-no-ttsa",
+        "baselines.cart.method:CartNoTTSAMethod",
+        "single",
+        "Cart without Test-time State Adaptation (the paper's ablation; same training)",
+        trainable=True,
+    ),
 )
 
 #: name -> MethodInfo, in the order ``cartbench methods`` lists them.

@@ -1,6 +1,6 @@
 """Sample generation speed, memory and size, per renderer, on built-in and heavy meshes.
 
-    python benchmarks/bench_generate.py [--points 8192] [--samples 40] [--renderers pybullet raycast]
+    python benchmarks/bench_generate.py [--points 8192] [--samples 40] [--image 320 240]
 
 One process, one core (``OMP_NUM_THREADS=1``): samples/s/core for a whole sample (random state,
 camera, before and after views, farthest-point sampling to N, labels) and written to HDF5; peak
@@ -32,15 +32,17 @@ from generators.samples import SampleMaker, SampleSettings  # noqa: E402
 
 
 def heavy_copy(obj: ArticulatedObject, target_triangles: int = 100_000) -> ArticulatedObject:
-    """The object with its meshes subdivided until it has about ``target_triangles``."""
+    """The object with every link mesh subdivided (x4 triangles per round) to >= the target."""
     total = sum(len(link.mesh.faces) for link in obj.links.values() if link.has_geometry)
+    rounds = 0
+    while total * 4**rounds < target_triangles:
+        rounds += 1
     links = {}
     for name, link in obj.links.items():
         mesh = link.mesh
         if link.has_geometry:
             v, f = mesh.vertices, mesh.faces
-            while len(f) * (target_triangles / max(total, 1)) > len(f) * 1.0 and \
-                    len(f) < len(mesh.faces) * target_triangles / total:
+            for _ in range(rounds):
                 v, f = trimesh.remesh.subdivide(v, f)
             mesh = trimesh.Trimesh(v, f, process=False)
         links[name] = Link(name, mesh)
@@ -48,9 +50,11 @@ def heavy_copy(obj: ArticulatedObject, target_triangles: int = 100_000) -> Artic
                              obj.joints, obj.scale_to_source, obj.root_pose, dict(obj.metadata))
 
 
-def bench(obj: ArticulatedObject, renderer: str, points: int, samples: int, out: Path) -> dict:
+def bench(
+    obj: ArticulatedObject, renderer: str, points: int, samples: int, out: Path, image: tuple
+) -> dict:
     settings = SampleSettings(num_points=points, min_part_points=max(16, points // 64))
-    camera = CameraSettings(width=192, height=144) if points <= 2048 else CameraSettings()
+    camera = CameraSettings(width=image[0], height=image[1])
     with get_renderer(renderer).open(obj) as scene:
         maker = SampleMaker(obj, scene, camera, settings)
         maker.make(np.random.default_rng(123), "warmup", {})
@@ -73,6 +77,8 @@ def main() -> None:
     ap.add_argument("--points", type=int, default=8192)
     ap.add_argument("--samples", type=int, default=40)
     ap.add_argument("--renderers", nargs="+", default=["pybullet", "raycast"])
+    ap.add_argument("--image", nargs=2, type=int, default=[320, 240], metavar=("W", "H"),
+                    help="camera image size in pixels (default 320 240, the default preset's)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -83,12 +89,13 @@ def main() -> None:
         heavy = heavy_copy(light)
         tri = {o.object_id: sum(len(lk.mesh.faces) for lk in o.links.values() if lk.has_geometry)
                for o in (light, heavy)}
-        print(f"N = {args.points} points, {args.samples} samples per row, one process")
+        print(f"N = {args.points} points, {args.samples} samples per row, one process, "
+              f"image {args.image[0]}x{args.image[1]} pixels")
         print(f"{'object':28s} {'triangles':>9s} {'renderer':9s} {'samples/s':>9s} "
               f"{'ms/sample':>9s} {'MB/1000 samples':>15s}")
         for obj in (light, heavy):
             for r in args.renderers:
-                res = bench(obj, r, args.points, args.samples, tmp)
+                res = bench(obj, r, args.points, args.samples, tmp, tuple(args.image))
                 print(f"{obj.object_id:28s} {tri[obj.object_id]:9d} {r:9s} "
                       f"{res['samples_per_s']:9.1f} {res['ms_per_sample']:9.1f} "
                       f"{res['bytes_per_1000'] / 1e6:15.1f}")

@@ -44,9 +44,7 @@ class GeneratorConfig:
     renderer: str = "pybullet"
     #: Camera settings (generators/render/camera.py). The image is sized to give a few times N
     #: foreground points; a view with fewer than N is re-rendered larger (generators/README.md).
-    camera: dict = field(
-        default_factory=lambda: CameraSettings(width=192, height=144).to_dict()
-    )
+    camera: dict = field(default_factory=lambda: CameraSettings().to_dict())
     samples: dict = field(default_factory=lambda: {"train": 300, "val": 50, "test": 50})
     #: Fractions of each category's object instances in train / val / test.
     split_fractions: dict = field(default_factory=lambda: {"train": 0.7, "val": 0.15, "test": 0.15})

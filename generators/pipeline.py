@@ -288,6 +288,19 @@ def _clean_partials(out_dir: Path) -> None:
         p.unlink(missing_ok=True)
 
 
+#: Settings a public (inputs-only) file withholds: with them anyone could regenerate its labels.
+WITHHELD_IN_PUBLIC = ("seed", "split_seed", "library_seed", "source_root")
+
+
+def file_config(config: GeneratorConfig, kind: str) -> dict:
+    """The configuration recorded in a file of ``kind``; public files withhold the seeds."""
+    d = config.to_dict()
+    if kind == "public":
+        for key in WITHHELD_IN_PUBLIC:
+            d[key] = "withheld"
+    return d
+
+
 def merge_split(
     config: GeneratorConfig, tasks: list[ShardTask], out_path: Path, kind: str = "full"
 ) -> Path:
@@ -298,7 +311,7 @@ def merge_split(
         K=config.K,
         num_points=config.num_points,
         has_after=True,
-        generator_config=config.to_dict(),
+        generator_config=file_config(config, kind),
         generator_id=config.generator_id,
         kind=kind,
     ) as writer:
@@ -314,12 +327,12 @@ def merge_split(
     return out_path
 
 
-def _merged_is_current(path: Path, config: GeneratorConfig, count: int) -> bool:
+def _merged_is_current(path: Path, config: GeneratorConfig, count: int, kind: str) -> bool:
     if not path.is_file():
         return False
     try:
         with open_split(path) as f:
-            return f.info.generator_config == config.to_dict() and len(f) == count
+            return f.info.generator_config == file_config(config, kind) and len(f) == count
     except DataFormatError:
         return False
 
@@ -384,7 +397,7 @@ def generate(
                 names += [("public", "test_public.h5"), ("private", "test_private.h5")]
             for kind, name in names:
                 path = out / name
-                if not _merged_is_current(path, config, counts[split]):
+                if not _merged_is_current(path, config, counts[split], kind):
                     merge_split(config, split_tasks, path, kind=kind)
                 files[name.removesuffix(".h5")] = str(path)
     report = GenerateReport(

@@ -100,9 +100,11 @@ def _motion() -> list[Column]:
     t, row = "t1_motion", "motion"
     out = [
         Column(f"{t}.avg_revolute", t, "Avg rev", "motion_deg",
-               ("table1", "rows", row, "avg_revolute"), ("dict", "table1", "motion", "avg_revolute_deg")),
+               ("table1", "rows", row, "avg_revolute"),
+               ("dict", "table1", "motion", "avg_revolute_deg")),
         Column(f"{t}.avg_prismatic", t, "Avg pris", "motion_D",
-               ("table1", "rows", row, "avg_prismatic"), ("dict", "table1", "motion", "avg_prismatic")),
+               ("table1", "rows", row, "avg_prismatic"),
+               ("dict", "table1", "motion", "avg_prismatic")),
     ]  # fmt: skip
     for c in PAPER_T1[1:]:
         metric = "motion_deg" if c.startswith("revolute/") else "motion_D"
@@ -126,8 +128,12 @@ def _build() -> tuple[Column, ...]:
             Column(f"t2_map.{c}", "t2_map", c, "map_pct", ("table2", "rows", "mAP_pct", c),
                    ("list", "table2_segmentation_mAP", i))
         )  # fmt: skip
-    t3 = (("mAP_pct", "mAP", "map_pct"), ("axis_direction_deg", "axis", "axis_deg"),
-          ("axis_position_D", "position", "position_D"), ("motion_deg", "motion", "motion_deg"))  # fmt: skip
+    t3 = (
+        ("mAP_pct", "mAP", "map_pct"),
+        ("axis_direction_deg", "axis", "axis_deg"),
+        ("axis_position_D", "position", "position_D"),
+        ("motion_deg", "motion", "motion_deg"),
+    )
     for cat in UNSEEN:
         for i, (field, short, metric) in enumerate(t3):
             cols.append(

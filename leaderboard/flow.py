@@ -157,7 +157,9 @@ class Board:
     def authenticate(self, name: str, token: str | None):
         row = self.team(name)
         if not rules.token_matches(token, row.token_hash):
-            raise CartbenchError(f"team {name!r}: expected the team's token, got a wrong or no token")
+            raise CartbenchError(
+                f"team {name!r}: expected the team's token, got a wrong or no token"
+            )
         return row
 
     # storage ----------------------------------------------------------------------------
@@ -339,9 +341,9 @@ class Board:
     ) -> RescoreOutcome:
         """Score the stored file again and compare with the stored numbers (exact equality)."""
         row = self.submission(sub_id)
-        if row.status not in ("scored", "failed") or row.digest is None:
+        if row.status not in ("received", "scored", "failed") or row.digest is None:
             raise CartbenchError(
-                f"submission {sub_id}: expected a scored or failed submission, got {row.status}"
+                f"submission {sub_id}: expected a stored valid submission, got {row.status}"
             )
         labels_path = self._labels(self.config(), labels)
         stored = self.stored_path(row.digest)

@@ -113,8 +113,9 @@ def _html_table(table: Table, items: list[Entry], paper: dict) -> str:
         if safe_url(e.paper_url):
             method += f" [{_link(e.paper_url, 'paper')}]"
         body.append(
-            f'<tr class="entry" data-id="{e.id}" data-order="{n}"><td class="num" data-v="{e.rank}">'
-            f"{e.rank}</td><td>{_e(e.team)}</td><td>{method}</td>"
+            f'<tr class="entry" data-id="{e.id}" data-order="{n}">'
+            f'<td class="num" data-v="{e.rank}">{e.rank}</td>'
+            f"<td>{_e(e.team)}</td><td>{method}</td>"
             + "".join(_td(e.values.get(c.key), c) for c in cols)
             + "</tr>"
         )
@@ -145,7 +146,7 @@ def _html_entries(items: list[Entry]) -> str:
         rows.append(
             f'<tr data-order="{e.rank - 1}"><td class="num" data-v="{e.rank}">{e.rank}</td>'
             f'<td class="num" data-v="{e.id}">{e.id}</td><td>{_e(e.team)}</td>'
-            f'<td>{_e(e.method)}</td><td>{_e(e.day)}</td><td>{links}</td>'
+            f"<td>{_e(e.method)}</td><td>{_e(e.day)}</td><td>{links}</td>"
             f'<td><div class="desc">{_e(e.description)}</div></td></tr>'
         )
     return (
@@ -170,7 +171,8 @@ def render_html(items: list[Entry], info: dict) -> str:
         if t.id == "t3_unseen" and not _table_has_values(t, items):
             parts.append(
                 f'<section id="{t.id}"><h2>{_e(t.title)}</h2><p class="note">No submission has '
-                "Table 3 numbers: Table 3 is scored on the unseen-category split only.</p></section>"
+                "Table 3 numbers: Table 3 is scored on the unseen-category split only.</p>"
+                "</section>"
             )
             continue
         parts.append(_html_table(t, items, paper))

@@ -48,6 +48,10 @@ def _has_control(text: str, allow_newlines: bool) -> bool:
     return False
 
 
+def _control_note(text: str, allow_newlines: bool) -> str:
+    return " with control characters" if _has_control(text, allow_newlines) else ""
+
+
 def check_team_name(name: str) -> str:
     """1-64 of ``A-Z a-z 0-9 _ . -``, starting with a letter or digit (no ``/``, ``..`` lead,
     NUL, spaces or markup)."""
@@ -65,8 +69,8 @@ def check_method(name: str) -> str:
         raise CartbenchError(f"method name: expected a non-empty name, got {name!r}")
     if len(name) > MAX_METHOD_CHARS or _has_control(name, allow_newlines=False):
         raise CartbenchError(
-            f"method name: expected at most {MAX_METHOD_CHARS} printable characters, "
-            f"got {len(name)} characters{' with control characters' if _has_control(name, False) else ''}"
+            f"method name: expected at most {MAX_METHOD_CHARS} printable characters, got "
+            f"{len(name)} characters{_control_note(name, False)}: {name[:80]!r}"
         )
     return name
 
@@ -75,8 +79,8 @@ def check_description(text: str | None) -> str:
     text = (text or "").strip()
     if len(text) > MAX_DESCRIPTION_CHARS or _has_control(text, allow_newlines=True):
         raise CartbenchError(
-            f"description: expected at most {MAX_DESCRIPTION_CHARS} printable characters, "
-            f"got {len(text)} characters{' with control characters' if _has_control(text, True) else ''}"
+            f"description: expected at most {MAX_DESCRIPTION_CHARS} printable characters, got "
+            f"{len(text)} characters{_control_note(text, True)}"
         )
     return text
 

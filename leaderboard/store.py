@@ -172,7 +172,9 @@ class Store:
                 )
                 return int(r.inserted_primary_key[0])
         except sa.exc.IntegrityError as exc:
-            raise CartbenchError(f"team {name!r}: expected a new team name, got one that exists") from exc
+            raise CartbenchError(
+                f"team {name!r}: expected a new team name, got one that exists"
+            ) from exc
 
     def team(self, name: str):
         with self.engine.connect() as conn:
@@ -185,7 +187,9 @@ class Store:
     # submissions ------------------------------------------------------------------------
     def by_digest(self, digest: str):
         with self.engine.connect() as conn:
-            return conn.execute(sa.select(SUBMISSIONS).where(SUBMISSIONS.c.digest == digest)).first()
+            return conn.execute(
+                sa.select(SUBMISSIONS).where(SUBMISSIONS.c.digest == digest)
+            ).first()
 
     def submission(self, sub_id: int):
         with self.engine.connect() as conn:
@@ -284,7 +288,10 @@ class Store:
                 conn.execute(t.delete().where(t.c.submission_id == sub_id))
             conn.execute(
                 RESULTS.insert(),
-                [{"submission_id": sub_id, "key": k, "value": v} for k, v in sorted(columns.items())],
+                [
+                    {"submission_id": sub_id, "key": k, "value": v}
+                    for k, v in sorted(columns.items())
+                ],
             )
             conn.execute(
                 REPORTS.insert().values(
@@ -319,7 +326,9 @@ class Store:
     def messages(self, sub_id: int) -> list[Message]:
         with self.engine.connect() as conn:
             rows = conn.execute(
-                sa.select(MESSAGES).where(MESSAGES.c.submission_id == sub_id).order_by(MESSAGES.c.id)
+                sa.select(MESSAGES)
+                .where(MESSAGES.c.submission_id == sub_id)
+                .order_by(MESSAGES.c.id)
             )
             return [Message(r.level, r.field, r.text, r.sample_id) for r in rows]
 

@@ -60,6 +60,10 @@ def test_files_and_counts(generated):
     with open_split(out / "test_public.h5") as pub, open_split(out / "test.h5") as full:
         assert pub.info.kind == "public" and not pub.has_labels
         assert pub.info.fingerprint == full.info.fingerprint
+        # The public file cannot be used to regenerate its own labels: the seeds are withheld.
+        for key in ("seed", "split_seed", "library_seed"):
+            assert pub.info.generator_config[key] == "withheld"
+            assert full.info.generator_config[key] == tiny_config().to_dict()[key]
         np.testing.assert_array_equal(pub.array("points"), full.array("points"))
 
 

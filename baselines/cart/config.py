@@ -28,8 +28,8 @@ class ArtNetConfig:
     command-MLP width and per-head hidden width."""
 
     sa_levels: tuple[tuple, ...] = (
-        (512, 0.1, 32, (32, 32, 64)),
-        (128, 0.2, 32, (64, 64, 128)),
+        (512, 0.08, 16, (32, 32, 64)),
+        (128, 0.2, 16, (64, 64, 128)),
         (None, 0.0, 0, (128, 256)),
     )
     fp_widths: tuple[tuple[int, ...], ...] = ((128, 128), (128, 64), (64, 64))
@@ -99,7 +99,8 @@ class CartConfig:
                     raise CartbenchError(f"unknown Cart setting {key!r}")
                 node = node[p]
             if leaf not in node:
-                raise CartbenchError(f"unknown Cart setting {key!r}; known: {', '.join(sorted(node))}")
+                known = ", ".join(sorted(node))
+                raise CartbenchError(f"unknown Cart setting {key!r}; known: {known}")
             node[leaf] = value
         return CartConfig.from_dict(d)
 
@@ -141,11 +142,12 @@ _NESTED = {
 
 
 def _default() -> CartConfig:
-    # Sized for a 2-core CPU: about 12 min of Seg-Net and 16 min of Art-Net on the default
-    # preset (2700 training clouds of 2048 points); the caps keep a slower machine in 30 min.
+    # Sized for a 2-core CPU: at most 12 min of Seg-Net and 15 min of Art-Net on the default
+    # preset (2700 training clouds of 2048 points), plus ~1-2 min clustering the training set
+    # between them; the caps keep a slower or busier machine within 30 min.
     return CartConfig(
-        seg_train=StageConfig(steps=2400, batch_size=8, lr=2e-3, max_minutes=12.0),
-        art_train=StageConfig(steps=1800, batch_size=8, lr=1e-3, max_minutes=16.0),
+        seg_train=StageConfig(steps=1800, batch_size=8, lr=2e-3, max_minutes=12.0),
+        art_train=StageConfig(steps=3000, batch_size=8, lr=1e-3, max_minutes=15.0),
         recipe="default",
     )
 

@@ -5,7 +5,8 @@ Per command (sample frame: z up, lengths in D; the yaw is unknown to the method)
 1. Normals and curvature by PCA of each point's ``k`` nearest neighbours.
 2. Segment: grow a smooth region from the command point over the kNN graph (edges shorter than
    ``edge_factor`` x the median point spacing between points whose normals differ by less than
-   ``normal_deg``; only flat points, curvature below ``max_curvature``, pass the growth on), then
+   ``normal_deg`` from each other and from the seed's; only flat points, curvature below
+   ``max_curvature``, pass the growth on), then
    fit the region's plane by PCA and take every point inside its oriented box: the panel's
    rectangle (2nd-98th percentile), from ``box_back_D`` behind the plane to ``box_front_D`` in
    front of it (handles). A region under ``min_points`` points falls back to a ball of radius
@@ -61,10 +62,12 @@ def grow_region(points: np.ndarray, seed: int, *, k: int, normal_deg: float,
     src = np.repeat(np.arange(n), nbr.shape[1])
     dst = nbr.reshape(-1)
     agree = np.abs(np.einsum("ij,ij->i", normals[src], normals[dst]))
-    flat = curv < max_curvature
+    cos_max = math.cos(math.radians(normal_deg))
+    # Grow over flat points facing like the seed: a panel, not a smooth detour around a corner.
+    flat = (curv < max_curvature) & (np.abs(normals @ normals[seed]) >= cos_max)
     flat[seed] = True
     ok = ((dist.reshape(-1) <= edge_factor * spacing)
-          & (agree >= math.cos(math.radians(normal_deg))) & flat[src] & flat[dst])
+          & (agree >= cos_max) & flat[src] & flat[dst])
     graph = coo_matrix((np.ones(int(ok.sum())), (src[ok], dst[ok])), shape=(n, n))
     _, comp = connected_components(graph, directed=False)
     region = comp == comp[seed]

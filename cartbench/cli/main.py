@@ -21,6 +21,11 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cartbench.cli.info_cmd",
     "cartbench.cli.validate_cmd",
     "cartbench.cli.evaluate_cmd",
+    "cartbench.cli.methods_cmd",
+    "cartbench.cli.predict_cmd",
+    "cartbench.cli.train_cmd",
+    "cartbench.cli.demo_cmd",
+    "cartbench.cli.leaderboard_cmd",
 )
 
 

@@ -1,0 +1,1 @@
+"""ANCSH* (Li et al., CVPR 2020) reimplemented for cartbench (README.md)."""

@@ -1,0 +1,60 @@
+"""Cart's learned state as one file, ``cart.pt``: both networks plus what produced them.
+
+Contents (a ``torch.save`` dict): ``format`` ``"cart-weights/1"``, ``config`` (the full
+:class:`CartConfig` as a dict), ``K``, ``num_points``, ``train_fingerprint`` (the training
+split's fingerprint), ``train_log`` and the two ``state_dict``s. :func:`load_cart` refuses a
+file of another format and, given ``expected_K``, a model trained for a different K.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+
+from baselines.cart.config import CartConfig
+from baselines.cart.infer import CartModel
+from cartbench.errors import CartbenchError
+
+FORMAT = "cart-weights/1"
+FILENAME = "cart.pt"
+
+
+def save_cart(path: str | os.PathLike, model: CartModel, *, train_fingerprint: str,
+              num_points: int, train_log: dict | None = None) -> Path:
+    path = Path(path)
+    torch.save({
+        "format": FORMAT, "config": model.cfg.to_dict(), "K": model.K,
+        "num_points": int(num_points), "train_fingerprint": str(train_fingerprint),
+        "train_log": train_log or {},
+        "segnet": model.segnet.state_dict(), "artnet": model.artnet.state_dict(),
+    }, path)
+    return path
+
+
+def load_cart(path: str | os.PathLike, *, expected_K: int | None = None, device: str = "cpu"
+              ) -> tuple[CartModel, dict]:
+    """The model and the file's metadata (everything but the weights)."""
+    path = Path(path)
+    try:
+        blob = torch.load(path, map_location=device, weights_only=True)
+    except (OSError, RuntimeError, EOFError) as exc:
+        raise CartbenchError(f"cannot read Cart weights {path}: {exc}") from exc
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
+        raise CartbenchError(f"{path}: expected Cart weights of format {FORMAT!r}, got {got!r}")
+    K = int(blob["K"])
+    if expected_K is not None and int(expected_K) != K:
+        raise CartbenchError(
+            f"{path}: this Cart model was trained for K = {K} state nodes, but the data has "
+            f"K = {int(expected_K)}; train a model on data with K = {int(expected_K)}")
+    model = CartModel(CartConfig.from_dict(blob["config"]), K, device=device)
+    try:
+        model.segnet.load_state_dict(blob["segnet"])
+        model.artnet.load_state_dict(blob["artnet"])
+    except RuntimeError as exc:
+        raise CartbenchError(f"{path}: weights do not fit the stored configuration: {exc}") from exc
+    model.eval()
+    meta = {k: v for k, v in blob.items() if k not in ("segnet", "artnet")}
+    return model, meta

@@ -1,0 +1,121 @@
+"""Cart inference (Sec. 4.3): Seg-Net clustering, part-aware Art-Net voting, optional TTSA.
+
+:class:`CartModel` bundles the two networks with their configuration and the number of state
+nodes K. ``predict(points, commands, ttsa=...)`` answers one cloud (N, 3) in D, sample frame:
+a part label per point (0 static, 1..M), a confidence per part and, per command, the voted
+joint type, unit axis, pivot (revolute) and signed motion. Per-point predictions are averaged
+over the part's points and directions normalised afterwards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from baselines.cart.artnet import ArtNet, ArtOutput
+from baselines.cart.clustering import Clusters, cluster_parts
+from baselines.cart.config import CartConfig
+from baselines.cart.geometry import move_points
+from baselines.cart.segnet import SegNet
+from baselines.cart.ttsa import PartJoint, adapt_motion
+
+
+@dataclass
+class CommandAnswer:
+    joint_type: str  # "revolute" or "prismatic"
+    axis: np.ndarray
+    pivot: np.ndarray | None
+    motion: float
+    motion_before_ttsa: float
+    part_index: np.ndarray
+    ttsa_gaps: list[float] = field(default_factory=list)
+
+
+@dataclass
+class CartAnswer:
+    point_part: np.ndarray
+    part_confidence: dict[int, float]
+    part_state: dict[int, float]
+    commands: list[CommandAnswer]
+    manipulated_points: np.ndarray
+
+
+def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor
+         ) -> tuple[bool, torch.Tensor, torch.Tensor | None, torch.Tensor]:
+    """Voted (revolute?, unit axis, pivot or None, motion) of command ``c`` over points ``idx``."""
+    prismatic = bool(torch.sigmoid(out.type_logit[0, c, idx]).mean() > 0.5)
+    if prismatic:
+        axis = out.prismatic_axis[0, c, idx].mean(0)
+        pivot = None
+    else:
+        axis = out.revolute_axis[0, c, idx].mean(0)
+        feet = points[idx] + out.proj_dist[0, c, idx, None] * out.proj_dir[0, c, idx]
+        pivot = feet.mean(0)
+    axis = axis / axis.norm().clamp(min=1e-9)
+    return not prismatic, axis, pivot, out.motion[0, c, idx].mean()
+
+
+class CartModel:
+    def __init__(self, cfg: CartConfig, K: int, segnet: SegNet | None = None,
+                 artnet: ArtNet | None = None, device: str = "cpu") -> None:
+        self.cfg, self.K, self.device = cfg, int(K), device
+        self.segnet = (segnet or SegNet(cfg.segnet)).to(device)
+        self.artnet = (artnet or ArtNet(cfg.artnet, K)).to(device)
+
+    def eval(self) -> CartModel:
+        self.segnet.eval()
+        self.artnet.eval()
+        return self
+
+    @torch.no_grad()
+    def segment(self, points: np.ndarray) -> Clusters:
+        out = self.segnet(torch.as_tensor(points, dtype=torch.float32,
+                                          device=self.device).unsqueeze(0))
+        return cluster_parts(np.asarray(points, np.float64),
+                             out.movable_prob[0].cpu().numpy(), out.offset[0].cpu().numpy(),
+                             out.state[0].cpu().numpy(), self.cfg.cluster.radius,
+                             self.cfg.cluster.min_points)
+
+    def predict(self, points: np.ndarray, commands: list[tuple[int, int]], ttsa: bool = True,
+                ttsa_steps: int | None = None, ttsa_lr: float | None = None) -> CartAnswer:
+        """``commands``: (point index, target node k) pairs, all executed together."""
+        self.eval()
+        pts_np = np.asarray(points, np.float32)
+        clusters = self.segment(pts_np)
+        pts = torch.as_tensor(pts_np, device=self.device)
+        nodes = torch.tensor([[k for _, k in commands]], device=self.device)
+        with torch.no_grad():
+            fused = self.artnet.fuse(self.artnet.point_features(pts.unsqueeze(0)), nodes)
+            out = self.artnet.decode(fused)
+        parts, answers = [], []
+        for c, (pi, k) in enumerate(commands):
+            idx_np = clusters.part_of_point(pts_np, int(pi))
+            idx = torch.as_tensor(idx_np, device=self.device)
+            revolute, axis, pivot, motion = vote(out, c, idx, pts)
+            parts.append(PartJoint(idx, revolute, axis, pivot if revolute else axis * 0,
+                                   k / (self.K - 1)))
+            answers.append(CommandAnswer(
+                "revolute" if revolute else "prismatic", axis.cpu().numpy().astype(np.float64),
+                None if pivot is None else pivot.cpu().numpy().astype(np.float64),
+                float(motion), float(motion), idx_np))
+        if ttsa and commands:
+            steps = self.cfg.ttsa.steps if ttsa_steps is None else int(ttsa_steps)
+            lr = self.cfg.ttsa.lr if ttsa_lr is None else float(ttsa_lr)
+            feats = [fused[0, c].index_select(0, p.index) for c, p in enumerate(parts)]
+            with torch.enable_grad():
+                res = adapt_motion(self.segnet, self.artnet.motion_head, pts, feats, parts,
+                                   steps, lr)
+            for a, m in zip(answers, res.motion, strict=True):
+                a.motion = float(m)
+                a.ttsa_gaps = res.gaps
+        moved = pts.clone()
+        with torch.no_grad():
+            for p, a in zip(parts, answers, strict=True):
+                moved[p.index] = move_points(pts[p.index], p.revolute, p.axis, p.pivot,
+                                             torch.tensor(a.motion, device=self.device))
+        labels = clusters.labels
+        conf = {m + 1: float(clusters.confidence[m]) for m in range(clusters.num_parts)}
+        state = {m + 1: float(clusters.state[m]) for m in range(clusters.num_parts)}
+        return CartAnswer(labels, conf, state, answers, moved.cpu().numpy())

@@ -1,0 +1,145 @@
+"""The registered predictors ``cart`` (with TTSA) and ``cart-no-ttsa`` (the ablation).
+
+Both train the same way (:func:`baselines.cart.train.train_cart`) and read the same weights
+file (``state/cart.pt``, :mod:`baselines.cart.checkpoint`); they differ only in the default of
+the ``ttsa`` setting. Settings (``--set KEY=VALUE``):
+
+- ``recipe``: ``"default"`` (2-core CPU, <= 30 min on the default preset), ``"paper"`` (GPU
+  scale, ``--device cuda``) or ``"tiny"`` (smoke tests);
+- ``overrides``: dotted :class:`~baselines.cart.config.CartConfig` overrides, e.g.
+  ``{"seg_train.steps": 200, "cluster.radius": 0.04}``;
+- ``ttsa``: adapt the motion head at test time; ``ttsa_steps``, ``ttsa_lr``: None = the
+  recipe's values.
+
+``--epochs E`` sets both stages to ``E`` passes over the training file (their wall-clock caps
+stay). Training saves a checkpoint after Seg-Net, so ``--resume`` after an interruption in
+Art-Net skips Seg-Net.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from baselines.cart.checkpoint import FILENAME, load_cart, save_cart
+from baselines.cart.config import CartConfig, recipe
+from baselines.cart.infer import CartModel
+from baselines.cart.train import train_cart
+from cartbench.errors import CartbenchError
+from cartbench.predictions.writer import CommandPrediction
+from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
+
+_SEG_KEYS = ("total", "class", "state", "offset", "offset_dir")
+_ART_KEYS = ("total", "type", "motion", "prismatic_axis", "revolute_axis", "proj_dir",
+             "proj_dist", "point_axis", "rotation")
+_LOG_EVERY = 10
+
+
+class CartMethod(Predictor):
+    name = "cart"
+    summary = ("Cart (CVPR 2023): sparse-U-Net Seg-Net clusters parts, PointNet++ Art-Net "
+               "with part-aware command encoding votes joints and motion, TTSA refines motion")
+    input_kind = "single"
+    trainable = True
+    default_config: dict[str, Any] = {
+        "recipe": "default", "overrides": {}, "ttsa": True, "ttsa_steps": None, "ttsa_lr": None,
+    }
+    demo_recipe = {"config": {"recipe": "tiny"}}
+
+    def __init__(self, config: dict[str, Any] | None = None) -> None:
+        super().__init__(config)
+        overrides = self.config["overrides"] or {}
+        if not isinstance(overrides, dict):
+            raise CartbenchError(f"method {self.name!r}: expected overrides as a JSON object, "
+                                 f"got {overrides!r}")
+        self.cart_config: CartConfig = recipe(str(self.config["recipe"])).with_overrides(overrides)
+        self.model: CartModel | None = None
+        self.meta: dict = {}
+        self._segnet_done = False
+
+    # ---- learning ---------------------------------------------------------------------------
+    def fit(self, train_path: Path, val_path: Path | None, run) -> None:
+        cfg = self.cart_config
+        if run.epochs is not None:
+            per_epoch = {s: max(1, math.ceil(run.train_info.num_samples / st.batch_size))
+                         for s, st in (("seg_train", cfg.seg_train), ("art_train", cfg.art_train))}
+            cfg = cfg.with_overrides({f"{s}.steps": run.epochs * n for s, n in per_epoch.items()})
+        if run.seed:
+            cfg = cfg.with_overrides({"seed": int(run.seed)})
+        self.cart_config = cfg
+        seg_steps = cfg.seg_train.steps
+        empty = {f"seg_{k}": None for k in _SEG_KEYS} | {f"art_{k}": None for k in _ART_KEYS}
+
+        def on_step(stage: str, step: int, values: dict[str, float]) -> None:
+            if step % _LOG_EVERY and step != 1:
+                return
+            prefix = "seg_" if stage == "segnet" else "art_"
+            glob = step if stage == "segnet" else seg_steps + step
+            run.log(glob, 0, **(empty | {prefix + k: v for k, v in values.items()}))
+
+        def after_segnet(model: CartModel, seg_log: dict) -> None:
+            self.model, self._segnet_done = model, True
+            self.meta = {"train_fingerprint": run.train_info.fingerprint,
+                         "num_points": int(run.train_info.num_points),
+                         "train_log": {"segnet": seg_log}}
+            run.checkpoint(seg_steps, 0)
+
+        resume_model = self.model if self._segnet_done else None
+        model, log = train_cart(train_path, cfg, device=run.device, on_step=on_step,
+                                model=resume_model, after_segnet=after_segnet)
+        self.model = model
+        self.meta = {"train_fingerprint": run.train_info.fingerprint,
+                     "num_points": int(run.train_info.num_points), "train_log": log}
+        run.step, run.epoch = seg_steps + cfg.art_train.steps, run.epochs or 1
+
+    def save(self, path: Path) -> None:
+        if self.model is None:
+            raise CartbenchError(f"method {self.name!r}: nothing trained to save")
+        log = dict(self.meta.get("train_log", {}))
+        log["segnet_done"] = self._segnet_done
+        log["artnet_done"] = "artnet" in log
+        save_cart(Path(path) / FILENAME, self.model,
+                  train_fingerprint=self.meta.get("train_fingerprint", ""),
+                  num_points=self.meta.get("num_points", 0), train_log=log)
+
+    def load(self, path: Path) -> None:
+        file = Path(path) / FILENAME
+        if not file.is_file():
+            raise CartbenchError(f"{path}: expected Cart weights {FILENAME}, found none")
+        self.model, self.meta = load_cart(file)
+        self.cart_config = self.model.cfg
+        self._segnet_done = bool(self.meta.get("train_log", {}).get("segnet_done", True))
+
+    # ---- prediction -------------------------------------------------------------------------
+    def _ready_model(self, sample: InputSample) -> CartModel:
+        if self.model is None:
+            raise CartbenchError(f"method {self.name!r}: no weights loaded; give --checkpoint")
+        if int(sample.K) != self.model.K:
+            raise CartbenchError(
+                f"sample {sample.sample_id!r}: the data has K = {sample.K} state nodes, but this "
+                f"Cart model was trained for K = {self.model.K}; train one on K = {sample.K} data")
+        if self.model.device != self.device:
+            self.model = CartModel(self.model.cfg, self.model.K, self.model.segnet.to(self.device),
+                                   self.model.artnet.to(self.device), device=self.device)
+        return self.model
+
+    def predict(self, sample: InputSample) -> SamplePredictionOut:
+        model = self._ready_model(sample)
+        torch.manual_seed(int(sample.seed))
+        ans = model.predict(sample.points, [(c.point_index, c.target_node) for c in sample.commands],
+                            ttsa=bool(self.config["ttsa"]), ttsa_steps=self.config["ttsa_steps"],
+                            ttsa_lr=self.config["ttsa_lr"])
+        commands = [CommandPrediction(a.joint_type, a.axis, a.pivot, a.motion)
+                    for a in ans.commands]
+        return SamplePredictionOut(np.asarray(ans.point_part, np.int16), commands,
+                                   ans.part_confidence, ans.manipulated_points)
+
+
+class CartNoTTSAMethod(CartMethod):
+    name = "cart-no-ttsa"
+    summary = "Cart without Test-time State Adaptation (the paper's ablation; same training)"
+    default_config: dict[str, Any] = {**CartMethod.default_config, "ttsa": False}

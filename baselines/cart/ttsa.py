@@ -1,0 +1,97 @@
+"""Test-time State Adaptation (Cart Sec. 4.3, Eq. 6).
+
+Given the commanded parts (point indices), their predicted joints and the fused Art-Net
+features of their points, a copy of the motion head is tuned for ``steps`` Adam steps: the
+parts are moved by the voted motions, Seg-Net (frozen, eval mode) re-estimates the state of
+each moved part (mean of its points' states), and the loss is the mean absolute gap to the
+commanded states ``k / (K - 1)``. Gradients reach the motion head through the moved point
+coordinates. The gap is re-measured after the last step; the motions with the smallest
+measured gap are returned (``keep_best``; the gap needs no labels). Nothing outside the copy
+changes, so each sample adapts from the trained head.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from baselines.cart.geometry import move_points
+from baselines.cart.segnet import SegNet
+
+
+@dataclass
+class PartJoint:
+    """A commanded part: point indices (M,), joint, commanded normalised state."""
+
+    index: torch.Tensor
+    revolute: bool
+    axis: torch.Tensor
+    pivot: torch.Tensor
+    target_state: float
+
+
+@dataclass
+class TTSAResult:
+    motion: list[float]
+    gaps: list[float]  # mean state gap of every evaluated motion set, initial first
+    best_step: int
+
+
+def _moved(points: torch.Tensor, parts: list[PartJoint], motions: list[torch.Tensor]
+           ) -> torch.Tensor:
+    out = points
+    for part, phi in zip(parts, motions, strict=True):
+        moved = move_points(points.index_select(0, part.index), part.revolute, part.axis,
+                            part.pivot, phi)
+        out = out.index_copy(0, part.index, moved)
+    return out
+
+
+def state_gap(segnet: SegNet, points: torch.Tensor, parts: list[PartJoint],
+              motions: list[torch.Tensor]) -> torch.Tensor:
+    """Mean |Seg-Net state of each moved part - its commanded state| (differentiable)."""
+    out = segnet(_moved(points, parts, motions).unsqueeze(0))
+    gaps = [(out.state[0].index_select(0, p.index).mean() - p.target_state).abs() for p in parts]
+    return torch.stack(gaps).mean()
+
+
+def adapt_motion(segnet: SegNet, motion_head: nn.Module, points: torch.Tensor,
+                 fused: list[torch.Tensor], parts: list[PartJoint], steps: int, lr: float,
+                 keep_best: bool = True) -> TTSAResult:
+    """Adapt a copy of ``motion_head`` on one cloud ``points`` (N, 3).
+
+    ``fused[c]`` (M_c, F) are the fused features of command c's part points (detached).
+    """
+    head = copy.deepcopy(motion_head).train(False)
+    for p in head.parameters():
+        p.requires_grad_(True)
+    was_training = segnet.training
+    segnet.eval()
+    flags = [p.requires_grad for p in segnet.parameters()]
+    for p in segnet.parameters():
+        p.requires_grad_(False)
+    opt = torch.optim.Adam(head.parameters(), lr=lr)
+    history: list[tuple[float, list[float]]] = []
+    try:
+        for step in range(steps + 1):
+            motions = [head(f).mean() for f in fused]
+            if step == steps:
+                with torch.no_grad():
+                    gap = state_gap(segnet, points, parts, motions)
+                history.append((float(gap), [float(m) for m in motions]))
+                break
+            gap = state_gap(segnet, points, parts, motions)
+            history.append((float(gap.detach()), [float(m.detach()) for m in motions]))
+            opt.zero_grad()
+            gap.backward()
+            opt.step()
+    finally:
+        for p, f in zip(segnet.parameters(), flags, strict=True):
+            p.requires_grad_(f)
+        segnet.train(was_training)
+    gaps = [g for g, _ in history]
+    best = min(range(len(gaps)), key=lambda i: (gaps[i], -i)) if keep_best else len(gaps) - 1
+    return TTSAResult(history[best][1], gaps, best)

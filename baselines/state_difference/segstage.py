@@ -1,0 +1,76 @@
+"""Cart's Seg-Net as a stage of the single-input baselines (State Difference, Associated Points).
+
+Training uses Cart's network (:class:`baselines.cart.segnet.SegNet`) and loss
+(:func:`baselines.cart.losses.seg_loss`, Eq. 1-2) unchanged; inference clusters with Cart's
+:func:`baselines.cart.clustering.cluster_parts`. A method may instead take the Seg-Net of an
+earlier checkpoint (``segnet_from``: a checkpoint or training folder of ``state-difference`` or
+``associated-points``), so that two baselines can share one Seg-Net, as in the paper, where
+both reuse Cart's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from baselines.cart.clustering import Clusters, cluster_parts
+from baselines.cart.config import ClusterConfig
+from baselines.cart.losses import seg_loss
+from baselines.cart.segnet import SegNet
+from baselines.state_difference.shared import Batch, load_state
+from cartbench.errors import CartbenchError
+
+
+def seg_step(segnet: SegNet, batch: Batch, device: str = "cpu") -> dict[str, torch.Tensor]:
+    out = segnet(batch.tensor("points", device))
+    return seg_loss(out, batch.tensor("movable", device), batch.tensor("state", device),
+                    batch.tensor("offset", device))
+
+
+@dataclass
+class Segmented:
+    """One cloud after Seg-Net: clusters (labels 0..M), per-point predicted state and
+    movable probability."""
+
+    clusters: Clusters
+    state: np.ndarray
+    movable_prob: np.ndarray
+
+    def part_points(self, points: np.ndarray, index: int) -> np.ndarray:
+        return self.clusters.part_of_point(points, int(index))
+
+    def part_state(self, idx: np.ndarray) -> float:
+        """Median predicted state of points ``idx`` (Cart's per-part vote)."""
+        return float(np.median(self.state[idx])) if len(idx) else 0.0
+
+
+@torch.no_grad()
+def segment(segnet: SegNet, points: np.ndarray, cluster: ClusterConfig,
+            device: str = "cpu") -> list[Segmented]:
+    """Seg-Net + clustering of clouds ``points`` (B, N, 3) (D, sample frame)."""
+    segnet.eval()
+    out = segnet(torch.from_numpy(np.asarray(points, np.float32)).to(device))
+    prob = out.movable_prob.cpu().double().numpy()
+    off = out.offset.cpu().double().numpy()
+    st = out.state.cpu().double().numpy()
+    res = []
+    for i in range(len(points)):
+        pts = np.asarray(points[i], np.float64)
+        cl = cluster_parts(pts, prob[i], off[i], st[i], cluster.radius, cluster.min_points)
+        res.append(Segmented(cl, st[i], prob[i]))
+    return res
+
+
+def load_segnet_weights(path: str | Path) -> dict:
+    """The Seg-Net state dict of a checkpoint (or training folder) of one of these baselines."""
+    from cartbench.harness.checkpoints import read_checkpoint
+
+    ckpt = read_checkpoint(path)
+    weights, _ = load_state(ckpt.state_dir)
+    if "segnet" not in weights:
+        raise CartbenchError(f"{path}: checkpoint of {ckpt.meta['method']!r} holds no Seg-Net "
+                             f"(expected one of state-difference or associated-points)")
+    return weights["segnet"]

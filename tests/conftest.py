@@ -1,0 +1,25 @@
+"""Shared pytest fixtures.
+
+``tiny_split``: one small generated data set for the whole session (built-in library, preset
+``demo`` cut to cabinet + storage, 4 / 2 / 2 samples per category, N = 1024, K = 3, three
+library objects per category; a few seconds). It maps "train", "val", "test", "test_public",
+"test_private" to file paths. Tests must not modify those files: copy them first.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def tiny_split(tmp_path_factory) -> dict[str, Path]:
+    from generators.config import preset
+    from generators.pipeline import generate
+
+    config = preset("demo").replace(categories=("cabinet", "storage"),
+                                    samples={"train": 4, "val": 2, "test": 2},
+                                    library_per_category=3)
+    report = generate(config, tmp_path_factory.mktemp("tiny_split"), progress=False)
+    return {name: Path(path) for name, path in report.files.items()}

@@ -1,0 +1,69 @@
+"""The method stage of ``cartbench demo`` (cartbench.demo.run_methods)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from cartbench.demo import run_methods
+from cartbench.predictions.writer import CommandPrediction
+from cartbench.predictor import Predictor, SamplePredictionOut
+
+
+class DemoLearner(Predictor):
+    """Registered, trainable, with a demo recipe: the demo must train it, then predict."""
+
+    name = "test-demo-learner"
+    summary = "learns the mean prismatic motion (test)"
+    input_kind = "single"
+    trainable = True
+    demo_recipe = {"epochs": 1}
+
+    def __init__(self, config=None) -> None:
+        super().__init__(config)
+        self.mean = 0.0
+
+    def fit(self, train_path, val_path, run):
+        from cartbench.data import open_split
+
+        with open_split(train_path) as f:
+            self.mean = float(np.mean(f.table("commands")["motion"]))
+        run.log(1, 1, loss=0.0)
+
+    def save(self, path):
+        (path / "mean.json").write_text(json.dumps(self.mean))
+
+    def load(self, path):
+        self.mean = json.loads((path / "mean.json").read_text())
+
+    def predict(self, sample):
+        return SamplePredictionOut(np.zeros(sample.num_points, np.int16),
+                                   [CommandPrediction("prismatic", [1.0, 0, 0], None, self.mean)
+                                    for _ in sample.commands])
+
+
+class NotReady(DemoLearner):
+    name = "test-not-ready"
+    demo_recipe = None
+
+
+def test_run_methods(tiny_split, tmp_path, capsys):
+    files = {k: str(v) for k, v in tiny_split.items()}
+    results = run_methods(tmp_path, files, 1,
+                          methods=["oracle", "geometric", "test-demo-learner", "test-not-ready"])
+    out = capsys.readouterr().out
+    assert sorted(results) == ["geometric", "oracle", "test-demo-learner"]
+    assert "skip test-not-ready: learns, no checkpoint" in out
+    assert "=== oracle (oracle) ===" in out and "Table 1: articulation errors" in out
+    assert "Table 2: part segmentation" in out
+    row = next(line for line in out.splitlines() if line.startswith("oracle (oracle)"))
+    assert row.split()[2:] == ["0.00", "0.000", "0.00", "0.000", "100.0", "100.0", "100.0",
+                               "100.0"]
+    assert (tmp_path / "runs" / "test-demo-learner" / "final" / "meta.json").is_file()
+    assert (tmp_path / "predictions" / "geometric.h5").is_file()
+    assert json.loads((tmp_path / "reports" / "oracle.json").read_text())["method"]["name"] == \
+        "oracle"
+    # A second run finds the learner's checkpoint and does not train again.
+    run_methods(tmp_path, files, 1, methods=["test-demo-learner"])
+    assert "training with its demo recipe" not in capsys.readouterr().out

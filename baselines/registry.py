@@ -47,6 +47,38 @@ _METHODS: tuple[MethodInfo, ...] = (
         "Cart without Test-time State Adaptation (the paper's ablation; same training)",
         trainable=True,
     ),
+    MethodInfo(
+        "state-difference",
+        "baselines.state_difference.method:StateDifferenceMethod",
+        "single",
+        "Cart Sec. 5.1 baseline: Seg-Net state vs the command's target, converted to "
+        "a motion (90 deg or a predicted prismatic range); no learned motion",
+        trainable=True,
+    ),
+    MethodInfo(
+        "associated-points",
+        "baselines.associated_points.method:AssociatedPointsMethod",
+        "single",
+        "Cart Sec. 5.1 baseline: Cart's pipeline with joints voted by points near the "
+        "joint (ANCSH's heatmap + unit-vector association) instead of the part's points",
+        trainable=True,
+    ),
+    MethodInfo(
+        "ancsh",
+        "baselines.ancsh.method:ANCSHMethod",
+        "single",
+        "ANCSH* (Li et al. 2020): per-category NPCS/NAOCS + joint association; state "
+        "from part poses, motion from the state difference; fixed-structure categories",
+        trainable=True,
+    ),
+    MethodInfo(
+        "ditto",
+        "baselines.ditto.method:DittoMethod",
+        "pair",
+        "Ditto* (Jiang et al. 2022), pair input: PointNet++ on both clouds, attention "
+        "fusion, dense decoders; motion = predicted state change (no occupancy)",
+        trainable=True,
+    ),
 )
 
 #: name -> MethodInfo, in the order ``cartbench methods`` lists them.

@@ -54,7 +54,11 @@ def plan_methods(out_dir: Path, names: Sequence[str] | None = None) -> list[Demo
             continue
         except CartbenchError:
             pass
-        recipe = get_method(info.name).demo_recipe
+        try:
+            recipe = get_method(info.name).demo_recipe
+        except (ImportError, CartbenchError) as exc:
+            plans.append(DemoPlan(info, False, reason=f"cannot be loaded: {exc}"))
+            continue
         if recipe is not None:
             plans.append(DemoPlan(info, True, checkpoint=run_dir, recipe=dict(recipe)))
         else:
@@ -135,8 +139,12 @@ def run_methods(out_dir: Path, files: dict[str, str], workers: int, *,
             recipe = dict(p.recipe)
             print(f"{tag}: training with its demo recipe {recipe} into {p.checkpoint}")
             resume = (p.checkpoint / "run.json").is_file()
-            train(info.name, files["train"], files.get("val"), p.checkpoint, resume=resume,
-                  **recipe)
+            try:
+                train(info.name, files["train"], files.get("val"), p.checkpoint, resume=resume,
+                      **recipe)
+            except CartbenchError as exc:
+                print(f"{tag}: training failed: {exc}")
+                continue
         data = files["test"] if info.needs_labels else files["test_public"]
         pred_path = out_dir / "predictions" / f"{info.name}.h5"
         print(f"{tag}: predict on {Path(data).name}"

@@ -246,15 +246,15 @@ def _target(cls: type) -> str:
 
 
 def _register(cls: type[Predictor]) -> None:
-    old = _REGISTERED.get(cls.name)
-    if old is not None and _target(old) != _target(cls):
-        raise PredictorDefinitionError(
-            f"{_target(cls)}: method name {cls.name!r} is already taken by {_target(old)}"
-        )
     builtin = _builtins().get(cls.name)
     if builtin is not None and builtin.target != _target(cls):
         raise PredictorDefinitionError(
             f"{_target(cls)}: method name {cls.name!r} is a built-in method ({builtin.target})"
+        )
+    old = _REGISTERED.get(cls.name)
+    if old is not None and _target(old) != _target(cls):
+        raise PredictorDefinitionError(
+            f"{_target(cls)}: method name {cls.name!r} is already taken by {_target(old)}"
         )
     _REGISTERED[cls.name] = cls
 

@@ -101,13 +101,14 @@ def test_latency_sidecar_and_settings(tiny_split, tmp_path):
 def _no_after_copy(src, dst):
     from cartbench.data import SplitWriter
 
-    with open_split(src) as f:
-        with SplitWriter(dst, split=f.info.split, K=f.info.K, num_points=f.info.num_points,
-                         has_after=False, generator_config=f.info.generator_config) as w:
-            for i in range(len(f)):
-                s = f.sample(i, with_after=False)
-                s.labels.after_point_part = None
-                w.add(s)
+    with open_split(src) as f, SplitWriter(
+        dst, split=f.info.split, K=f.info.K, num_points=f.info.num_points, has_after=False,
+        generator_config=f.info.generator_config,
+    ) as w:
+        for i in range(len(f)):
+            s = f.sample(i, with_after=False)
+            s.labels.after_point_part = None
+            w.add(s)
 
 
 class Pair(Predictor, register=False):

@@ -133,3 +133,22 @@ def test_sample_rng_depends_on_seed_and_row_only():
     b = InputSample("y", "oven", np.ones((2, 3)), (), 5, row=5, seed=7)
     c = InputSample("x", "cabinet", np.zeros((2, 3)), (), 3, row=6, seed=7)
     assert a.rng().random() == b.rng().random() != c.rng().random()
+
+
+def test_name_clash_with_another_registered_method_fails():
+    class First(Predictor):
+        name = "test-taken"
+        summary = "s"
+        input_kind = "single"
+
+        def predict(self, sample):
+            return _answer(sample)
+
+    with pytest.raises(PredictorDefinitionError, match="already taken"):
+        class Second(Predictor):
+            name = "test-taken"
+            summary = "s"
+            input_kind = "single"
+
+            def predict(self, sample):
+                return _answer(sample)

@@ -69,7 +69,7 @@ class AssociatedPointsMethod(Predictor):
     input_kind = "single"
     trainable = True
     default_config = {"recipe": "default", "segnet_from": None, **{k: None for k in TUNABLE}}
-    demo_recipe = {"config": {"recipe": "default", "seg_minutes": 3.0, "head_minutes": 3.0}}
+    demo_recipe = {"config": {"recipe": "tiny"}}
 
     def __init__(self, config: dict | None = None) -> None:
         super().__init__(config)

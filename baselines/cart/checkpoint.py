@@ -9,6 +9,7 @@ file of another format and, given ``expected_K``, a model trained for a differen
 from __future__ import annotations
 
 import os
+import pickle
 from pathlib import Path
 
 import torch
@@ -39,7 +40,7 @@ def load_cart(path: str | os.PathLike, *, expected_K: int | None = None, device:
     path = Path(path)
     try:
         blob = torch.load(path, map_location=device, weights_only=True)
-    except (OSError, RuntimeError, EOFError) as exc:
+    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
         raise CartbenchError(f"cannot read Cart weights {path}: {exc}") from exc
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__

@@ -130,12 +130,12 @@ class CartMethod(Predictor):
     def predict(self, sample: InputSample) -> SamplePredictionOut:
         model = self._ready_model(sample)
         torch.manual_seed(int(sample.seed))
-        ans = model.predict(sample.points, [(c.point_index, c.target_node) for c in sample.commands],
-                            ttsa=bool(self.config["ttsa"]), ttsa_steps=self.config["ttsa_steps"],
-                            ttsa_lr=self.config["ttsa_lr"])
-        commands = [CommandPrediction(a.joint_type, a.axis, a.pivot, a.motion)
-                    for a in ans.commands]
-        return SamplePredictionOut(np.asarray(ans.point_part, np.int16), commands,
+        commands = [(c.point_index, c.target_node) for c in sample.commands]
+        ans = model.predict(sample.points, commands, ttsa=bool(self.config["ttsa"]),
+                            ttsa_steps=self.config["ttsa_steps"], ttsa_lr=self.config["ttsa_lr"])
+        answers = [CommandPrediction(a.joint_type, a.axis, a.pivot, a.motion)
+                   for a in ans.commands]
+        return SamplePredictionOut(np.asarray(ans.point_part, np.int16), answers,
                                    ans.part_confidence, ans.manipulated_points)
 
 

@@ -81,7 +81,7 @@ def adapt_motion(segnet: SegNet, motion_head: nn.Module, points: torch.Tensor,
             if step == steps:
                 with torch.no_grad():
                     gap = state_gap(segnet, points, parts, motions)
-                history.append((float(gap), [float(m) for m in motions]))
+                history.append((float(gap), [float(m.detach()) for m in motions]))
                 break
             gap = state_gap(segnet, points, parts, motions)
             history.append((float(gap.detach()), [float(m.detach()) for m in motions]))

@@ -43,7 +43,8 @@ def gather_points(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     return out.reshape(*idx.shape, values.shape[-1])
 
 
-def ball_query(radius: float, nsample: int, xyz: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+def ball_query(radius: float, nsample: int, xyz: torch.Tensor,
+               centres: torch.Tensor) -> torch.Tensor:
     """(B, S, nsample) indices into ``xyz`` (B, N, 3) of neighbours of ``centres`` (B, S, 3).
 
     The ``nsample`` nearest points with distance <= ``radius``, nearest first; missing slots

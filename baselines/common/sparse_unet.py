@@ -3,7 +3,8 @@
 A sparse tensor here is a set of active voxels ``coords`` (M, 4) int64 rows ``(batch, i, j, k)``
 with features ``feats`` (M, C). Convolutions are gather-matmul-scatter: for each kernel offset the
 pairs (input site, output site) are looked up once through a sorted 1-D key table
-(``sort`` + ``searchsorted``), then ``out.index_add_(0, out_idx, feats.index_select(0, in_idx) @ W)``.
+(``sort`` + ``searchsorted``), then
+``out.index_add_(0, out_idx, feats.index_select(0, in_idx) @ W)``.
 It is exact (matches dense ``conv3d`` on the active sites) and thread-count independent, unlike
 spconv 2.3.8's CPU kernels (project note on CPU feasibility, Sec. 4: spconv races with >1 thread
 and needs a ``get_current_stream`` shim for backward; this path is about 1.7x slower but exact).
@@ -203,7 +204,8 @@ class SparseUNet(nn.Module):
     ``forward(feats, hierarchy)`` maps (M0, c_in) features on level 0 to (M0, channels[0]).
     """
 
-    def __init__(self, c_in: int, channels: Sequence[int] = (16, 32, 48, 64), reps: int = 1) -> None:
+    def __init__(self, c_in: int, channels: Sequence[int] = (16, 32, 48, 64),
+                 reps: int = 1) -> None:
         super().__init__()
         ch = list(channels)
         if not ch:
@@ -223,7 +225,8 @@ class SparseUNet(nn.Module):
 
     def forward(self, feats: torch.Tensor, h: SparseHierarchy) -> torch.Tensor:
         if len(h.levels) < self.num_levels:
-            raise ValueError(f"expected a hierarchy of {self.num_levels} levels, got {len(h.levels)}")
+            raise ValueError(f"expected a hierarchy of {self.num_levels} levels, "
+                             f"got {len(h.levels)}")
         x = torch.relu(self.stem_norm(self.stem(feats, h.levels[0])))
         skips = []
         for l in range(self.num_levels):

@@ -83,8 +83,9 @@ def _mean(v: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
 
 def joint_loss(out: JointOutput, points: torch.Tensor, pt_type: torch.Tensor,
                pt_axis: torch.Tensor, pt_pivot: torch.Tensor, pt_range: torch.Tensor,
-               weight: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Cart's joint terms per point, averaged over points with ``weight`` > 0 (B, N).
+               weight: torch.Tensor, with_range: bool = True) -> dict[str, torch.Tensor]:
+    """Cart's joint terms per point, averaged over points with ``weight`` > 0 (B, N);
+    ``with_range=False`` leaves the prismatic range term out (a method without that head).
 
     ``pt_type`` (B, N) 0 revolute / 1 prismatic (others ignored), ``pt_axis`` (B, N, 3),
     ``pt_pivot`` (B, N, 3) (NaN unless revolute), ``pt_range`` (B, N) D.
@@ -105,7 +106,8 @@ def joint_loss(out: JointOutput, points: torch.Tensor, pt_type: torch.Tensor,
     l_d = _mean((out.proj_dist - d_gt).abs(), rev)
     shifted = points + out.proj_dist.unsqueeze(-1) * out.proj_dir
     l_pt = _mean((shifted - foot_on_axis(shifted, v, pt_axis)).norm(dim=-1), rev)
-    l_range = _mean((out.range - pt_range).abs(), pri)
+    l_range = (_mean((out.range - pt_range).abs(), pri) if with_range
+               else points.sum() * 0)
     total = l_type + l_pri + l_ori + l_z + l_d + l_pt + l_range
     return {"total": total, "type": l_type, "prismatic_axis": l_pri, "revolute_axis": l_ori,
             "proj_dir": l_z, "proj_dist": l_d, "point_axis": l_pt, "range": l_range}

@@ -13,33 +13,12 @@ from importlib import resources
 
 import numpy as np
 
+from cartbench.categories import CATEGORIES
+from cartbench.categories import TABLE1_COLUMNS as TABLE1_JOINT_COLUMNS
 from cartbench.evaluation.evaluate import EvaluationResult
 
-CATEGORIES: tuple[str, ...] = (
-    "cabinet",
-    "oven",
-    "laptop",
-    "eyeglasses",
-    "microwave",
-    "fridge",
-    "stapler",
-    "table",
-    "storage",
-)
-#: Table 1's eleven columns, as printed in the paper.
-TABLE1_COLUMNS: tuple[str, ...] = (
-    "revolute/cabinet",
-    "revolute/oven",
-    "revolute/laptop",
-    "revolute/eyeglasses",
-    "revolute/microwave",
-    "revolute/fridge",
-    "revolute/stapler",
-    "revolute/table",
-    "prismatic/cabinet",
-    "prismatic/storage",
-    "prismatic/table",
-)
+#: Table 1's eleven columns, as printed in the paper, as "<joint type>/<category>".
+TABLE1_COLUMNS: tuple[str, ...] = tuple(f"{jt}/{cat}" for jt, cat in TABLE1_JOINT_COLUMNS)
 TABLE3_CATEGORIES: tuple[str, ...] = ("oven", "fridge")
 
 #: Table 1 rows: key -> (label with unit, command column, joint types it applies to, scale).

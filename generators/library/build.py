@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cartbench import categories as cartbench_categories
 from cartbench.errors import CartbenchError
 from generators.library import write_pm, write_s2m
 from generators.library.appliances import make_fridge, make_microwave, make_oven
@@ -36,9 +37,7 @@ from generators.library.write_pm import write_partnet_mobility
 from generators.library.write_s2m import write_shape2motion
 
 #: The paper's nine categories, in Table 1's order.
-CATEGORIES: tuple[str, ...] = (
-    "cabinet", "oven", "laptop", "eyeglasses", "microwave", "fridge", "stapler", "table", "storage",
-)
+CATEGORIES: tuple[str, ...] = cartbench_categories.CATEGORIES
 LAYOUTS: tuple[str, ...] = ("partnet-mobility", "shape2motion")
 #: PartNet-Mobility's ``model_cat`` for each cartbench category.
 PM_CATEGORY: dict[str, str] = {

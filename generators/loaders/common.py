@@ -13,21 +13,12 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from cartbench.categories import CATEGORIES
 from cartbench.errors import DataFormatError
 from generators.articulation import rpy_to_matrix
 
 #: The nine cartbench categories (conventions.md, Tables 1-2 of the paper).
-CARTBENCH_CATEGORIES: tuple[str, ...] = (
-    "cabinet",
-    "oven",
-    "laptop",
-    "eyeglasses",
-    "microwave",
-    "fridge",
-    "stapler",
-    "table",
-    "storage",
-)
+CARTBENCH_CATEGORIES: tuple[str, ...] = CATEGORIES
 
 #: The base-link rotation every PartNet-Mobility URDF carries (``rpy="pi/2 0 -pi/2"``): it turns
 #: the y-up ShapeNet mesh frame into the z-up object frame, world = (-z, -x, y), so mesh +y (up)

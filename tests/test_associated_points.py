@@ -1,0 +1,123 @@
+"""Associated Points: ANCSH's association targets, the vote from points near the joint, the
+losses, Seg-Net sharing and a prediction file from a tiny training run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from baselines.ancsh.association import (
+    JointSpec,
+    association_targets,
+    select_voters,
+    vote_joint,
+)
+from baselines.associated_points.model import (
+    AssociatedPointsNet,
+    add_association_targets,
+    ap_loss,
+)
+from baselines.cart.config import recipe as cart_recipe
+from baselines.state_difference.shared import Stage, TrainData, run_stage
+from cartbench.harness import predict, train
+from cartbench.predictions.validate import validate
+
+TINY = {"recipe": "tiny", "seg_steps": 15, "head_steps": 15, "num_threads": 1}
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def test_association_targets_by_hand():
+    # A vertical hinge through (0.5, 0, *) and a prismatic part made of the last two points.
+    pts = np.array([[0.5, 0.05, 0.3],   # 0.05 from the hinge
+                    [0.5, 0.0, -0.2],   # on the hinge
+                    [0.32, 0.0, 0.0],   # 0.18 from the hinge, 0.12 from the drawer point
+                    [0.2, 0.0, 0.0],    # drawer
+                    [-0.2, 0.0, 0.0]])  # drawer (0.7 from the hinge)
+    labels = np.array([0, 1, 0, 2, 2])
+    joints = [JointSpec(0, np.array([0.0, 0.0, 1.0]), np.array([0.5, 0.0, 0.0]), 1),
+              JointSpec(1, np.array([1.0, 0.0, 0.0]), None, 2)]
+    a = association_targets(pts, labels, joints, radius=0.1)
+    np.testing.assert_allclose(a.heat, [0.5, 1.0, 0.0, 1.0, 1.0], atol=1e-12)
+    np.testing.assert_array_equal(a.joint, [0, 0, -1, 1, 1])
+    np.testing.assert_array_equal(a.joint_type, [0, 0, -1, 1, 1])
+    np.testing.assert_allclose(a.unit[0], [0.0, -1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(a.axis[3], [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(a.axis[2], [0.0, 0.0, 0.0])
+    # With a wider radius point 2 joins the drawer (0.12 away) rather than the hinge (0.18).
+    b = association_targets(pts, labels, joints, radius=0.3)
+    assert b.joint[2] == 1 and b.heat[2] == pytest.approx(1 - 0.12 / 0.3)
+
+
+def test_vote_from_associated_points_recovers_the_joint_and_ignores_far_points():
+    rng = np.random.default_rng(0)
+    axis = np.array([0.0, 0.6, 0.8])
+    pivot = np.array([0.3, -0.1, 0.2])
+    near = pivot + rng.normal(scale=0.03, size=(40, 3))
+    far = rng.uniform(-0.5, 0.5, (40, 3)) + np.array([2.0, 0.0, 0.0])
+    pts = np.concatenate([near, far])
+    a = association_targets(pts, np.zeros(80, int), [JointSpec(0, axis, pivot, 1)], 0.1)
+    # Far points get wrong axis votes; they must not vote (their heat is 0).
+    ax = a.axis.copy()
+    ax[40:] = [1.0, 0.0, 0.0]
+    voters = select_voters(a.heat, np.arange(80), threshold=0.2, min_points=8)
+    assert voters.max() < 40
+    j = vote_joint(pts, a.heat, a.unit, ax, np.zeros(80), voters, 0.1)
+    assert j.joint_type == 0
+    np.testing.assert_allclose(j.axis, axis, atol=1e-9)
+    # The pivot is the axis point nearest the origin.
+    expected = pivot - (pivot @ axis) * axis
+    np.testing.assert_allclose(j.pivot, expected, atol=1e-9)
+
+
+def test_select_voters_falls_back_to_the_hottest_candidates():
+    heat = np.array([0.0, 0.05, 0.1, 0.02, 0.09])
+    np.testing.assert_array_equal(select_voters(heat, np.arange(5), 0.5, 2), [2, 4])
+    np.testing.assert_array_equal(select_voters(heat, np.array([0, 1, 3]), 0.5, 8), [0, 1, 3])
+
+
+def test_association_loss_falls_when_overfitting(tiny_split):
+    torch.manual_seed(0)
+    data = TrainData(tiny_split["train"])
+    batch = add_association_targets(data, data.batch(data.rows[:4]), 0.1)
+    assert (batch.extra["heat"] > 0).any()
+    net = AssociatedPointsNet(cart_recipe("tiny").artnet, data.K)
+    res = run_stage("overfit", Stage(30, 4, 3e-3), net.parameters(), iter([batch] * 30),
+                    lambda b: ap_loss(net, b))
+    assert res.last["total"] < 0.7 * res.first["total"]
+    assert res.last["heat"] < res.first["heat"]
+    assert res.last["motion"] < res.first["motion"]
+
+
+def test_train_shares_a_segnet_and_predicts_a_valid_file(tiny_split, tmp_path):
+    train("state-difference", tiny_split["train"], None, tmp_path / "sd", config=TINY,
+          progress=False)
+    cfg = {**TINY, "segnet_from": str(tmp_path / "sd")}
+    r = train("associated-points", tiny_split["train"], None, tmp_path / "ap", config=cfg,
+              progress=False)
+    sd = torch.load(tmp_path / "sd" / "final" / "state" / "weights.pt", weights_only=True)
+    ap = torch.load(r.final.state_dir / "weights.pt", weights_only=True)
+    for k, v in sd["segnet"].items():
+        assert torch.equal(v, ap["segnet"][k]), k
+    out = tmp_path / "pred.h5"
+    predict("associated-points", tiny_split["test"], out, checkpoint=tmp_path / "ap",
+            progress=False)
+    rep = validate(out, tiny_split["test"])
+    assert rep.ok, rep.format()
+    assert rep.num_samples == 4 and rep.num_commands == 4
+    from cartbench.predictions.reader import open_predictions
+
+    with open_predictions(out) as f:
+        for sid in f.sample_ids:
+            sp = f.sample(sid)
+            assert sp.point_part.shape == (1024,)
+            for c in sp.commands:
+                assert abs(np.linalg.norm(c.axis) - 1) < 1e-5
+                assert np.isfinite(c.motion)

@@ -1,0 +1,105 @@
+"""The registered "cart" / "cart-no-ttsa" predictors through `cartbench train` and `predict`."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from cartbench.cli.main import main
+from cartbench.errors import CartbenchError
+from cartbench.predictions import open_predictions
+from cartbench.predictor import InputCommand, InputSample, create, get_method
+
+QUICK = json.dumps({"seg_train.steps": 6, "art_train.steps": 6})
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """One torch thread: many small ops per step make multi-threaded runs on a busy 2-core
+    machine orders of magnitude slower (threads wait on each other); results do not change."""
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_split, tmp_path_factory):
+    out = tmp_path_factory.mktemp("cart_run") / "run"
+    rc = main(["train", "--method", "cart", "--data", str(tiny_split["train"]), "--out", str(out),
+               "--set", "recipe=tiny", "--set", f"overrides={QUICK}", "--no-progress"])
+    assert rc == 0
+    return out
+
+
+def test_registry_metadata_matches_the_classes():
+    assert get_method("cart").trainable and get_method("cart-no-ttsa").trainable
+    assert create("cart-no-ttsa").config["ttsa"] is False
+    assert create("cart").config["ttsa"] is True
+
+
+def test_train_writes_a_checkpoint_with_config_K_and_fingerprint(trained, tiny_split):
+    from baselines.cart.checkpoint import load_cart
+    from cartbench.data import open_split
+
+    meta = json.loads((trained / "final" / "meta.json").read_text())
+    assert meta["method"] == "cart" and meta["K"] == 3
+    model, wmeta = load_cart(trained / "final" / "state" / "cart.pt")
+    with open_split(tiny_split["train"]) as f:
+        assert wmeta["train_fingerprint"] == f.info.fingerprint
+    assert wmeta["config"]["recipe"] == "tiny" and wmeta["config"]["seg_train"]["steps"] == 6
+    assert wmeta["train_log"]["artnet"]["steps"] == 6
+    # The Seg-Net-stage checkpoint is there for --resume.
+    assert (trained / "checkpoints" / "step-00000006" / "meta.json").is_file()
+    log = (trained / "log.csv").read_text().splitlines()
+    assert log[0].startswith("step,epoch,art_motion") and len(log) >= 3
+
+
+def test_predict_with_and_without_ttsa(trained, tiny_split, tmp_path):
+    data = tiny_split["test_public"]
+    motions = {}
+    for name, extra in (("cart", []), ("cart-no-ttsa-via-set", ["--set", "ttsa=false"])):
+        out = tmp_path / f"{name}.h5"
+        rc = main(["predict", "--method", "cart", "--data", str(data), "--out", str(out),
+                   "--checkpoint", str(trained), "--no-progress", *extra])
+        assert rc == 0
+        with open_predictions(out) as p:
+            assert p.info.num_samples == 4
+            assert p.point_part(np.arange(4)).shape == (4, 1024)
+            cmds = p.table("commands")
+            assert len(cmds["motion"]) == 4 and np.isfinite(cmds["motion"]).all()
+            assert np.allclose(np.linalg.norm(cmds["axis"], axis=1), 1.0, atol=1e-5)
+            motions[name] = cmds["motion"]
+    # TTSA changes the motion of at least one command and nothing else in the answers.
+    assert not np.array_equal(motions["cart"], motions["cart-no-ttsa-via-set"])
+    rc = main(["evaluate", str(tmp_path / "cart.h5"), "--data", str(tiny_split["test_private"])])
+    assert rc == 0
+
+
+def test_resume_after_the_segnet_stage_skips_it(trained, tmp_path, tiny_split):
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    shutil.rmtree(run / "final")
+    (run / "checkpoints" / "latest.json").write_text(json.dumps({"name": "step-00000006"}))
+    rc = main(["train", "--method", "cart", "--data", str(tiny_split["train"]), "--out", str(run),
+               "--set", "recipe=tiny", "--set", f"overrides={QUICK}", "--resume",
+               "--no-progress"])
+    assert rc == 0
+    from baselines.cart.checkpoint import load_cart
+
+    _, meta = load_cart(run / "final" / "state" / "cart.pt")
+    assert meta["train_log"]["segnet"].get("resumed") is True
+
+
+def test_a_model_for_another_K_is_refused(trained):
+    method = get_method("cart")()
+    method.load(trained / "final" / "state")
+    pts = np.zeros((16, 3), np.float32)
+    sample = InputSample("s/0/000000", "cabinet", pts,
+                         (InputCommand(0, pts[0], 1, 0.25),), K=5, row=0, seed=0)
+    with pytest.raises(CartbenchError, match="K = 5 .* trained for K = 3"):
+        method.predict(sample)

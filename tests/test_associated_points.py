@@ -121,3 +121,22 @@ def test_train_shares_a_segnet_and_predicts_a_valid_file(tiny_split, tmp_path):
             for c in sp.commands:
                 assert abs(np.linalg.norm(c.axis) - 1) < 1e-5
                 assert np.isfinite(c.motion)
+
+
+def test_vote_leaves_out_voters_near_a_joint_of_the_other_type():
+    # 20 hinge points (revolute votes) and 20 hotter drawer points (prismatic votes, wrong
+    # axis): the weighted type vote says revolute, so only the hinge points vote its axis.
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-0.1, 0.1, (40, 3))
+    axis = np.tile([0.0, 0.0, 1.0], (40, 1))
+    axis[20:] = [1.0, 0.0, 0.0]
+    heat = np.r_[np.full(20, 0.9), np.full(20, 0.5)]
+    p_pri = np.r_[np.zeros(20), np.full(20, 0.9)]
+    unit = np.tile([1.0, 0.0, 0.0], (40, 1))
+    j = vote_joint(pts, heat, unit, axis, p_pri, np.arange(40), 0.1)
+    assert j.joint_type == 0
+    np.testing.assert_allclose(j.axis, [0.0, 0.0, 1.0], atol=1e-12)
+    feet = pts[:20] + 0.1 * (1 - 0.9) * unit[:20]
+    expected = feet.mean(0)
+    expected[2] = 0.0  # moved along the (vertical) axis to the point nearest the origin
+    np.testing.assert_allclose(j.pivot, expected, atol=1e-12)

@@ -244,12 +244,12 @@ def test_broken_objects_are_skipped_and_reported(generated, tmp_path):
 
 
 def test_full_disk_leaves_nothing_that_reads_complete(tmp_path, monkeypatch):
-    from cartbench.data import writer
+    from cartbench import h5io
 
     def no_space(self):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(writer.SplitWriter, "_write_buffered", no_space)
+    monkeypatch.setattr(h5io.AtomicTableFile, "_write_buffered", no_space)
     with pytest.raises(CartbenchError, match="disk full"):
         generate(tiny_config(categories=("laptop",)), tmp_path / "o", progress=False)
     assert not list((tmp_path / "o").rglob("*.h5"))

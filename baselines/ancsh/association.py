@@ -127,13 +127,18 @@ def vote_joint(points: np.ndarray, heat: np.ndarray, unit: np.ndarray, axis: np.
 
     ``points`` (N, 3), ``heat`` (N,), ``unit`` (N, 3), ``axis`` (N, 3) per-point predictions,
     ``prismatic_prob`` (N,) per-point probability that the associated joint is prismatic (used
-    unless ``joint_type`` is given). Pivot = heat-weighted mean of ``p + (1 - h) r z``, moved to
+    unless ``joint_type`` is given); voters whose own type vote disagrees with the joint's type
+    are left out when any agree. Pivot = heat-weighted mean of ``p + (1 - h) r z``, moved to
     the axis point nearest the origin.
     """
     v = np.asarray(voters, np.int64)
     w = np.clip(heat[v], 1e-3, None)
     if joint_type is None:
         joint_type = int(float((prismatic_prob[v] * w).sum() / w.sum()) > 0.5)
+    # Voters that see a joint of the other type are near another joint: leave them out.
+    agree = (prismatic_prob[v] > 0.5) == (joint_type == PRISMATIC)
+    if agree.any():
+        v, w = v[agree], w[agree]
     u = vote_direction(axis[v], w)
     if joint_type == PRISMATIC:
         return VotedJoint(PRISMATIC, u, None, len(v))

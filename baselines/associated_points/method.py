@@ -126,10 +126,14 @@ class AssociatedPointsMethod(Predictor):
         self.train_log = extra.get("train_log", {})
 
     # ---- prediction -----------------------------------------------------------------------
-    def candidates(self, points: np.ndarray, part_idx: np.ndarray) -> np.ndarray:
-        """The part's points and every point within ``assoc_radius`` of one of them."""
+    def candidates(self, points: np.ndarray, part_idx: np.ndarray,
+                   labels: np.ndarray) -> np.ndarray:
+        """The part's points and the points within ``assoc_radius`` of them that belong to no
+        other predicted part (another part's points sit at that part's own joint)."""
         d, _ = cKDTree(points[part_idx]).query(points)
-        return np.flatnonzero(d <= float(self.cfg["assoc_radius"]))
+        own = np.zeros(len(points), bool)
+        own[part_idx] = True
+        return np.flatnonzero((d <= float(self.cfg["assoc_radius"])) & (own | (labels == 0)))
 
     @torch.no_grad()
     def predict_batch(self, samples: Sequence[InputSample]) -> list[SamplePredictionOut]:
@@ -158,7 +162,7 @@ class AssociatedPointsMethod(Predictor):
             commands = []
             for k, c in enumerate(s.commands):
                 idx = seg.part_points(p, c.point_index)
-                voters = select_voters(heat[i], self.candidates(p, idx),
+                voters = select_voters(heat[i], self.candidates(p, idx, seg.clusters.labels),
                                        float(self.cfg["heat_threshold"]),
                                        int(self.cfg["min_voters"]))
                 j = vote_joint(p, heat[i], unit[i], axis[i], p_pri[i], voters, r)

@@ -7,13 +7,11 @@ a file that reads as complete.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from cartbench import __version__
@@ -23,11 +21,10 @@ from cartbench.data.schema import (
     FORMAT_NAME,
     FORMAT_VERSION,
     TABLES,
-    Field,
-    concrete_shape,
     included,
 )
 from cartbench.errors import CartbenchError, DataFormatError
+from cartbench.h5io import AtomicTableFile
 
 #: Inputs hashed into the fingerprint, in this order (README: "Fingerprint").
 FINGERPRINT_SECTIONS = (
@@ -61,23 +58,6 @@ class Fingerprint:
         return "sha256:" + h.hexdigest()
 
 
-def _dataset(group: h5py.Group, f: Field, num_points: int) -> h5py.Dataset:
-    shape = concrete_shape(f, num_points)
-    per_point = bool(f.shape) and f.shape[0] == "N"
-    chunk_rows = 1 if per_point else 1024
-    kwargs = {}
-    if per_point:
-        kwargs = {"compression": "lzf", "shuffle": True}
-    return group.create_dataset(
-        f.name,
-        shape=(0, *shape),
-        maxshape=(None, *shape),
-        dtype=f.dtype,
-        chunks=(chunk_rows, *shape),
-        **kwargs,
-    )
-
-
 class SplitWriter:
     """Append samples to a new split file.
 
@@ -109,13 +89,9 @@ class SplitWriter:
             int(num_points),
             has_after,
         )
-        self._tmp = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = h5py.File(self._tmp, "w")
-        except OSError as exc:
-            raise CartbenchError(f"cannot write {self.path}: {exc}") from exc
-        attrs = self._file.attrs
+        stored = {t: [f for f in fs if included(f, kind, has_after)] for t, fs in TABLES.items()}
+        self._h5 = AtomicTableFile(self.path, stored, self.num_points)
+        attrs = self._h5.attrs
         attrs["format"] = FORMAT_NAME
         attrs["format_version"] = FORMAT_VERSION
         attrs["kind"] = kind
@@ -127,56 +103,10 @@ class SplitWriter:
         attrs["generator_config"] = json.dumps(generator_config, sort_keys=True)
         attrs["cartbench_version"] = __version__
         attrs["complete"] = False
-        self._ds: dict[str, dict[str, h5py.Dataset]] = {}
-        for table, fields in TABLES.items():
-            group = self._file.create_group(table)
-            self._ds[table] = {
-                f.name: _dataset(group, f, self.num_points)
-                for f in fields
-                if included(f, kind, has_after)
-            }
-        self._rows = {table: 0 for table in TABLES}
-        self._buffer = {t: {name: [] for name in ds} for t, ds in self._ds.items()}
         self._ids: set[str] = set()
         self._fingerprint = Fingerprint(self.K, self.num_points)
-        self._closed = False
 
     # -- appending ---------------------------------------------------------------------
-    def _append(self, table: str, values: dict[str, object]) -> None:
-        row = self._rows[table]
-        buf = self._buffer[table]
-        for name in self._ds[table]:
-            if name not in values:
-                raise DataFormatError(f"{self.path}: {table}/{name} missing for row {row}")
-            buf[name].append(values[name])
-        self._rows[table] = row + 1
-
-    def _flush(self) -> None:
-        """Write buffered rows; a write error (e.g. a full disk) drops the temporary file."""
-        try:
-            self._write_buffered()
-        except OSError as exc:
-            self.abort()
-            raise CartbenchError(
-                f"cannot write {self.path}: {exc} (is the disk full?); nothing was left "
-                f"behind that could read as complete"
-            ) from exc
-
-    def _write_buffered(self) -> None:
-        """One resize and one slice write per dataset."""
-        for table, datasets in self._ds.items():
-            for name, ds in datasets.items():
-                rows = self._buffer[table][name]
-                if not rows:
-                    continue
-                start = ds.shape[0]
-                ds.resize(start + len(rows), axis=0)
-                if ds.dtype.kind == "O":
-                    ds[start:] = np.array(rows, dtype=object)
-                else:
-                    ds[start:] = np.stack([np.asarray(r, dtype=ds.dtype) for r in rows])
-                rows.clear()
-
     def _check(self, s: Sample) -> None:
         n = self.num_points
         where = f"sample {s.sample_id!r}"
@@ -211,7 +141,7 @@ class SplitWriter:
         """Append one sample (with labels unless this is a public file)."""
         self._check(s)
         self._ids.add(s.sample_id)
-        srow = self._rows["samples"]
+        srow = self._h5.rows["samples"]
         lab = s.labels
         meta = s.meta
         values: dict[str, object] = {
@@ -222,7 +152,7 @@ class SplitWriter:
             if s.after_points is None
             else np.asarray(s.after_points, np.float32),
             "yaw": float(meta.get("yaw", 0.0)),
-            "command_start": self._rows["commands"],
+            "command_start": self._h5.rows["commands"],
             "command_count": len(s.commands),
         }
         if self.kind != "public":
@@ -242,11 +172,11 @@ class SplitWriter:
                 camera_intrinsics=np.asarray(meta.get("camera_intrinsics", np.eye(3)), np.float32),
                 camera_size=np.asarray(meta.get("camera_size", (0, 0)), np.int32),
                 camera_pose=np.asarray(meta.get("camera_pose", np.eye(4)), np.float32),
-                part_start=self._rows["parts"],
+                part_start=self._h5.rows["parts"],
                 part_count=len(lab.parts),
             )
             for p in lab.parts:
-                self._append(
+                self._h5.append(
                     "parts",
                     {
                         "sample_row": srow,
@@ -264,7 +194,7 @@ class SplitWriter:
                         "num_points": p.num_points,
                     },
                 )
-        self._append("samples", values)
+        self._h5.append("samples", values)
         for c in s.commands:
             cvals: dict[str, object] = {
                 "sample_row": srow,
@@ -283,7 +213,7 @@ class SplitWriter:
                     if c.pivot is None
                     else np.asarray(c.pivot, np.float32),
                 )
-            self._append("commands", cvals)
+            self._h5.append("commands", cvals)
             self._fingerprint.update("commands/sample_row", np.int64(srow))
             self._fingerprint.update("commands/point_index", np.int32(c.point_index))
             self._fingerprint.update("commands/target_node", np.int16(c.target_node))
@@ -291,14 +221,14 @@ class SplitWriter:
         self._fingerprint.update("samples/points", np.asarray(s.points, np.float32))
         if self.has_after:
             self._fingerprint.update("samples/after_points", np.asarray(s.after_points, np.float32))
-        if len(self._buffer["samples"]["sample_id"]) >= self.FLUSH_EVERY:
-            self._flush()
+        if self._h5.buffered("samples") >= self.FLUSH_EVERY:
+            self._h5.flush()
 
     #: Samples buffered in memory between writes (one resize per dataset per flush).
     FLUSH_EVERY = 64
 
     def __len__(self) -> int:
-        return self._rows["samples"]
+        return self._h5.rows["samples"]
 
     # -- sealing -----------------------------------------------------------------------
     @property
@@ -307,28 +237,13 @@ class SplitWriter:
 
     def close(self) -> Path:
         """Write the fingerprint and the complete flag, then rename into place."""
-        if self._closed:
-            return self.path
-        try:
-            self._flush()
-            self._file.attrs["num_samples"] = self._rows["samples"]
-            self._file.attrs["fingerprint"] = self.fingerprint
-            self._file.attrs["complete"] = True
-            self._file.flush()
-            self._file.close()
-            os.replace(self._tmp, self.path)
-        except OSError as exc:
-            self.abort()
-            raise CartbenchError(f"cannot finish writing {self.path}: {exc}") from exc
-        self._closed = True
-        return self.path
+        return self._h5.seal(
+            {"num_samples": self._h5.rows["samples"], "fingerprint": self.fingerprint}
+        )
 
     def abort(self) -> None:
         """Drop the temporary file; nothing is left that could read as complete."""
-        self._closed = True
-        with contextlib.suppress(Exception):  # the file may already be broken (full disk)
-            self._file.close()
-        self._tmp.unlink(missing_ok=True)
+        self._h5.abort()
 
     def __enter__(self) -> SplitWriter:
         return self

@@ -13,18 +13,17 @@ The file is written under a temporary name in the same folder and renamed into p
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from cartbench import __version__
 from cartbench.errors import CartbenchError, DataFormatError
+from cartbench.h5io import AtomicTableFile
 from cartbench.predictions.schema import (
     FORMAT_NAME,
     FORMAT_VERSION,
@@ -32,7 +31,6 @@ from cartbench.predictions.schema import (
     JOINT_TYPE_CODES,
     JOINT_TYPE_NAMES,
     MAX_SETTINGS_BYTES,
-    concrete_shape,
 )
 
 INT16_MAX = int(np.iinfo(np.int16).max)
@@ -87,13 +85,8 @@ class PredictionWriter:
             raise CartbenchError(f"expected settings under {MAX_SETTINGS_BYTES} bytes of JSON")
         self.path = Path(path)
         self.num_points = int(data_info.num_points)
-        self._tmp = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = h5py.File(self._tmp, "w")
-        except OSError as exc:
-            raise CartbenchError(f"cannot write {self.path}: {exc}") from exc
-        a = self._file.attrs
+        self._h5 = AtomicTableFile(self.path, GROUPS, self.num_points)
+        a = self._h5.attrs
         a["format"] = FORMAT_NAME
         a["format_version"] = FORMAT_VERSION
         a["method"] = method
@@ -104,26 +97,8 @@ class PredictionWriter:
         a["num_samples"] = 0
         a["cartbench_version"] = __version__
         a["complete"] = False
-        self._ds: dict[str, dict[str, h5py.Dataset]] = {}
-        for group, fields in GROUPS.items():
-            g = self._file.create_group(group)
-            self._ds[group] = {}
-            for f in fields:
-                shape = concrete_shape(f, self.num_points)
-                per_point = bool(f.shape) and f.shape[0] == "N"
-                kwargs = {"compression": "lzf", "shuffle": True} if per_point else {}
-                self._ds[group][f.name] = g.create_dataset(
-                    f.name,
-                    shape=(0, *shape),
-                    maxshape=(None, *shape),
-                    dtype=f.dtype,
-                    chunks=(1 if per_point else 1024, *shape),
-                    **kwargs,
-                )
-        self._buf = {g: {name: [] for name in ds} for g, ds in self._ds.items()}
         self._ids: set[str] = set()
         self._rows = 0
-        self._closed = False
 
     def __len__(self) -> int:
         return self._rows
@@ -140,7 +115,7 @@ class PredictionWriter:
         one :class:`CommandPrediction` per command in the data's order, optionally a confidence
         per predicted part id and the manipulated cloud (N, 3)."""
         where = f"{self.path}: sample {sample_id!r}"
-        if self._closed:
+        if self._h5.closed:
             raise CartbenchError(f"{where}: the writer is closed")
         if sample_id in self._ids:
             raise DataFormatError(f"{where}: expected each sample once, got a duplicate")
@@ -194,67 +169,26 @@ class PredictionWriter:
 
         srow = self._rows
         self._ids.add(sample_id)
-        b = self._buf
-        b["samples"]["sample_id"].append(sample_id)
-        b["samples"]["point_part"].append(labels.astype(np.int16))
+        h = self._h5
+        h.append("samples", {"sample_id": sample_id, "point_part": labels.astype(np.int16)})
         for k, code, axis, pivot, motion in rows:
-            for name, v in (
-                ("sample_row", srow),
-                ("command_index", k),
-                ("joint_type", code),
-                ("axis", axis),
-                ("pivot", pivot),
-                ("motion", motion),
-            ):
-                b["commands"][name].append(v)
+            h.append("commands", {"sample_row": srow, "command_index": k, "joint_type": code,
+                                  "axis": axis, "pivot": pivot, "motion": motion})
         for pid, value in conf_rows:
-            b["parts"]["sample_row"].append(srow)
-            b["parts"]["part_id"].append(pid)
-            b["parts"]["confidence"].append(value)
+            h.append("parts", {"sample_row": srow, "part_id": pid, "confidence": value})
         if manipulated_points is not None:
-            b["manipulated"]["sample_row"].append(srow)
-            b["manipulated"]["points"].append(mp)
+            h.append("manipulated", {"sample_row": srow, "points": mp})
         self._rows += 1
-        if len(b["samples"]["sample_id"]) >= self.FLUSH_EVERY:
-            self._flush()
-
-    def _flush(self) -> None:
-        for group, datasets in self._ds.items():
-            for name, ds in datasets.items():
-                rows = self._buf[group][name]
-                if not rows:
-                    continue
-                start = ds.shape[0]
-                ds.resize(start + len(rows), axis=0)
-                if ds.dtype.kind == "O":
-                    ds[start:] = np.array(rows, dtype=object)
-                else:
-                    ds[start:] = np.stack([np.asarray(r, dtype=ds.dtype) for r in rows])
-                rows.clear()
+        if h.buffered("samples") >= self.FLUSH_EVERY:
+            h.flush()
 
     def close(self) -> Path:
         """Flush, set ``num_samples`` and ``complete`` last, and rename into place."""
-        if self._closed:
-            return self.path
-        try:
-            self._flush()
-            self._file.attrs["num_samples"] = self._rows
-            self._file.attrs["complete"] = True
-            self._file.flush()
-            self._file.close()
-            os.replace(self._tmp, self.path)
-        except OSError as exc:
-            self.abort()
-            raise CartbenchError(f"cannot finish writing {self.path}: {exc}") from exc
-        self._closed = True
-        return self.path
+        return self._h5.seal({"num_samples": self._rows})
 
     def abort(self) -> None:
         """Drop the temporary file; nothing is left that could read as complete."""
-        self._closed = True
-        with contextlib.suppress(Exception):  # the file may already be broken (full disk)
-            self._file.close()
-        self._tmp.unlink(missing_ok=True)
+        self._h5.abort()
 
     def __enter__(self) -> PredictionWriter:
         return self

@@ -16,7 +16,6 @@ Outputs: ``<out>/predictions/<name>.h5`` (+ ``.latency.csv``) and ``<out>/report
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,8 +35,14 @@ class DemoPlan:
     recipe: dict | None = None
 
 
-def plan_methods(out_dir: Path, names: Sequence[str] | None = None) -> list[DemoPlan]:
-    """Decide, for every registered method (or those in ``names``), whether the demo runs it."""
+def plan_methods(out_dir: Path, names: Sequence[str] | None = None, *,
+                 train: bool = False) -> list[DemoPlan]:
+    """Decide, for every registered method (or those in ``names``), whether the demo runs it.
+
+    A learning method runs when ``<out>/runs/<owner>/final`` holds a checkpoint (``owner`` is
+    the method, or the method whose checkpoints it uses, e.g. cart for cart-no-ttsa), or when
+    ``train`` is set and it has a ``demo_recipe``.
+    """
     from cartbench.harness.checkpoints import read_checkpoint
 
     plans = []
@@ -47,29 +52,44 @@ def plan_methods(out_dir: Path, names: Sequence[str] | None = None) -> list[Demo
         if not info.trainable:
             plans.append(DemoPlan(info, True))
             continue
-        run_dir = out_dir / "runs" / info.name
+        try:
+            cls = get_method(info.name)
+        except (ImportError, CartbenchError) as exc:
+            plans.append(DemoPlan(info, False, reason=f"cannot be loaded: {exc}"))
+            continue
+        owner = cls.checkpoint_of or info.name
+        run_dir = out_dir / "runs" / owner
         try:
             read_checkpoint(run_dir / "final")
             plans.append(DemoPlan(info, True, checkpoint=run_dir))
             continue
         except CartbenchError:
             pass
-        try:
-            recipe = get_method(info.name).demo_recipe
-        except (ImportError, CartbenchError) as exc:
-            plans.append(DemoPlan(info, False, reason=f"cannot be loaded: {exc}"))
-            continue
-        if recipe is not None:
-            plans.append(DemoPlan(info, True, checkpoint=run_dir, recipe=dict(recipe)))
-        else:
+        recipe = get_method(owner).demo_recipe
+        how = (f"train it with `cartbench train --method {owner} --data <train.h5> --val "
+               f"<val.h5> --out {run_dir}`")
+        if recipe is None:
+            plans.append(DemoPlan(info, False, reason=f"learns, no checkpoint in {run_dir} "
+                                                      f"and no demo recipe; {how}"))
+        elif not train:
             plans.append(DemoPlan(info, False, reason=(
-                f"learns, no checkpoint in {run_dir} and no demo recipe; train it with "
-                f"`cartbench train --method {info.name} --out {run_dir} ...`")))
+                f"learns and has no checkpoint in {run_dir}; `cartbench demo` without "
+                f"--no-train trains it with its small demo recipe first, or {how}")))
+        else:
+            plans.append(DemoPlan(info, True, checkpoint=run_dir, recipe=dict(recipe)))
     return plans
 
 
-def _label(info: MethodInfo) -> str:
-    return f"{info.name} (oracle)" if info.needs_labels else info.name
+#: Marks a method trained by its demo recipe during this run.
+DEMO_TRAINED = " *"
+DEMO_FOOTNOTE = (" * trained here by its small demo recipe (seconds on 2 cores): a check that the "
+                 "pipeline runs, not the method's accuracy;\n   baselines/<name>/README.md has "
+                 "the numbers of its default recipe.")
+
+
+def _label(info: MethodInfo, demo_trained: bool = False) -> str:
+    name = f"{info.name} (oracle)" if info.needs_labels else info.name
+    return name + (DEMO_TRAINED if demo_trained else "")
 
 
 def _f(v, digits: int) -> str:
@@ -77,7 +97,8 @@ def _f(v, digits: int) -> str:
         f"{v:.{digits}f}"
 
 
-def summary_table(results: dict[str, tuple[MethodInfo, object]]) -> str:
+def summary_table(results: dict[str, tuple[MethodInfo, object]],
+                  demo_trained: frozenset[str] = frozenset()) -> str:
     """One row per method: the Avg columns of Tables 1 and 2."""
     from cartbench.evaluation import tables as tb
 
@@ -88,7 +109,7 @@ def summary_table(results: dict[str, tuple[MethodInfo, object]]) -> str:
         t1, t2 = tb.table1(res), tb.table2(res)
         r1, r2 = t1["rows"], t2["rows"]
         rows.append([
-            _label(info),
+            _label(info, info.name in demo_trained),
             _f(r1["axis_direction_deg"]["avg"], 2), _f(r1["axis_position_D"]["avg"], 3),
             _f(r1["motion"]["avg_revolute"], 2), _f(r1["motion"]["avg_prismatic"], 3),
             _f(r1["joint_type_accuracy_pct"]["avg"], 1), _f(r2["mAP_pct"]["avg"], 1),
@@ -106,13 +127,16 @@ def summary_table(results: dict[str, tuple[MethodInfo, object]]) -> str:
     return "\n".join([title, sep, line(header), sep, *(line(r) for r in rows), sep])
 
 
-def run_methods(out_dir: Path, files: dict[str, str], workers: int, *,
-                methods: Sequence[str] | None = None) -> dict[str, object]:
+def run_methods(out_dir: Path, files: dict[str, str], *,
+                methods: Sequence[str] | None = None,
+                train_missing: bool = False) -> dict[str, object]:
     """Run every ready method on the demo's test split; print and return the evaluations.
 
     ``files`` maps "train", "val", "test", "test_public", "test_private" to split paths;
-    ``workers`` caps torch's CPU threads for learned methods; ``methods`` limits the run to
-    those names (default: every registered method). Returns {name: EvaluationResult}.
+    ``train_missing`` trains learning methods without a checkpoint by their demo recipes;
+    ``methods`` limits the run to those names (default: every registered method). Torch runs
+    with OMP_NUM_THREADS threads (1 unless set; cartbench/cli/main.py says why).
+    Returns {name: EvaluationResult}.
     """
     from cartbench.evaluation import build_report, evaluate, render_text, write_json
     from cartbench.harness import predict, train
@@ -122,20 +146,18 @@ def run_methods(out_dir: Path, files: dict[str, str], workers: int, *,
         if key not in files:
             raise CartbenchError(f"expected a {key} file among the demo's splits, got "
                                  f"{sorted(files)}")
-    plans = plan_methods(out_dir, methods)
+    plans = plan_methods(out_dir, methods, train=train_missing)
     ready = [p for p in plans if p.ready]
     for p in plans:
         if not p.ready:
             print(f"      skip {p.info.name}: {p.reason}")
     results: dict[str, tuple[MethodInfo, object]] = {}
+    demo_trained: set[str] = set()
     blocks = []
     for i, p in enumerate(ready, 1):
         info = p.info
         tag = f"      [{i}/{len(ready)}] {_label(info)}"
-        if p.recipe is not None:
-            torch = sys.modules.get("torch")
-            if torch is not None:
-                torch.set_num_threads(max(1, int(workers)))
+        if p.recipe is not None and not (p.checkpoint / "final").is_dir():
             recipe = dict(p.recipe)
             print(f"{tag}: training with its demo recipe {recipe} into {p.checkpoint}")
             resume = (p.checkpoint / "run.json").is_file()
@@ -160,13 +182,17 @@ def run_methods(out_dir: Path, files: dict[str, str], workers: int, *,
         print(f"{tag}: {r.num_samples} samples in {r.seconds:.1f} s; scored against "
               f"{Path(files['test_private']).name}")
         results[info.name] = (info, res)
-        title = f"=== {_label(info)} ==="
+        if p.recipe is not None:
+            demo_trained.add(info.name)
+        title = f"=== {_label(info, p.recipe is not None)} ==="
         blocks.append(f"{title}\n{render_text(res)}")
     print()
     for b in blocks:
         print(b)
     if results:
-        print(summary_table(results))
+        print(summary_table(results, frozenset(demo_trained)))
+        if demo_trained:
+            print(DEMO_FOOTNOTE)
         print(f"predictions in {out_dir / 'predictions'}, JSON reports in "
               f"{out_dir / 'reports'}")
     return {name: res for name, (_info, res) in results.items()}

@@ -65,7 +65,9 @@ class AtomicTableFile:
         """Buffer one row of ``table``; ``values`` must name every dataset of the table."""
         missing = [name for name in self._ds[table] if name not in values]
         if missing:
-            raise CartbenchError(f"{self.path}: {table}/{missing} missing for row {self.rows[table]}")
+            raise CartbenchError(
+                f"{self.path}: {table}/{missing} missing for row {self.rows[table]}"
+            )
         for name, rows in self._buffer[table].items():
             rows.append(values[name])
         self.rows[table] += 1

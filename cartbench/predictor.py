@@ -138,6 +138,10 @@ class Predictor:
     trainable: ClassVar[bool] = False
     default_config: ClassVar[dict[str, Any]] = {}
     demo_recipe: ClassVar[dict[str, Any] | None] = None
+    #: A method that runs on another method's checkpoints (an ablation such as cart-no-ttsa on
+    #: cart's): the name of that method. Its own ``default_config`` entries that differ from the
+    #: other method's override the checkpoint's settings.
+    checkpoint_of: ClassVar[str | None] = None
 
     def __init_subclass__(cls, register: bool = True, abstract: bool = False, **kwargs) -> None:
         super().__init_subclass__(**kwargs)

@@ -4,11 +4,18 @@
 ``demo`` cut to cabinet + storage, 4 / 2 / 2 samples per category, N = 1024, K = 3, three
 library objects per category; a few seconds). It maps "train", "val", "test", "test_public",
 "test_private" to file paths. Tests must not modify those files: copy them first.
+
+The suite runs torch single-threaded (``OMP_NUM_THREADS=1``, set below).
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+
+# One torch/OpenMP thread, as the CLI does (cartbench/cli/main.py: several threads competing
+# for 2 busy cores slowed the sparse U-Net 200x). Must happen before torch is imported.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import pytest
 

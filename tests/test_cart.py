@@ -199,7 +199,7 @@ def test_ttsa_lowers_the_state_gap_on_a_fixed_case():
     before = [p.detach().clone() for p in head.parameters()]
     res = adapt_motion(_StateFromY(), head, pts, feats, [part], steps=40, lr=0.02)
     # Mean y of the turned leaf is 0.75 sin(phi): the gap starts near 0.5 - 0.75 sin(phi0).
-    phi0 = float(head(feats[0]).mean())
+    phi0 = float(head(feats[0]).mean().detach())
     assert res.gaps[0] == pytest.approx(abs(0.5 - 0.75 * math.sin(phi0)), abs=1e-5)
     assert min(res.gaps) < 0.25 * res.gaps[0]
     assert res.gaps[res.best_step] == min(res.gaps)

@@ -80,6 +80,26 @@ def test_predict_with_and_without_ttsa(trained, tiny_split, tmp_path):
     assert rc == 0
 
 
+def test_cart_no_ttsa_runs_on_a_cart_checkpoint_without_ttsa(trained, tiny_split, tmp_path):
+    data = tiny_split["test_public"]
+    outs = {}
+    for method, extra in (("cart-no-ttsa", []), ("cart", ["--set", "ttsa=false"])):
+        out = outs[method] = tmp_path / f"{method}.h5"
+        rc = main(["predict", "--method", method, "--data", str(data), "--out", str(out),
+                   "--checkpoint", str(trained), "--no-progress", *extra])
+        assert rc == 0
+    with open_predictions(outs["cart-no-ttsa"]) as a, open_predictions(outs["cart"]) as b:
+        assert a.info.method == "cart-no-ttsa"
+        # The checkpoint's ttsa = True does not override the ablation's own default.
+        assert json.loads(json.dumps(a.info.settings))["config"]["ttsa"] is False
+        np.testing.assert_array_equal(a.table("commands")["motion"], b.table("commands")["motion"])
+    # Another method still refuses a Cart checkpoint.
+    with pytest.raises(CartbenchError, match="a checkpoint of method 'cart'"):
+        from cartbench.harness import predict
+
+        predict("state-difference", data, tmp_path / "x.h5", checkpoint=trained)
+
+
 def test_resume_after_the_segnet_stage_skips_it(trained, tmp_path, tiny_split):
     run = tmp_path / "run"
     shutil.copytree(trained, run)

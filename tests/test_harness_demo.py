@@ -50,11 +50,13 @@ class NotReady(DemoLearner):
 
 def test_run_methods(tiny_split, tmp_path, capsys):
     files = {k: str(v) for k, v in tiny_split.items()}
-    results = run_methods(tmp_path, files, 1,
+    results = run_methods(tmp_path, files, train_missing=True,
                           methods=["oracle", "geometric", "test-demo-learner", "test-not-ready"])
     out = capsys.readouterr().out
     assert sorted(results) == ["geometric", "oracle", "test-demo-learner"]
     assert "skip test-not-ready: learns, no checkpoint" in out
+    # A method trained here by its demo recipe is marked as such in the summary and footnoted.
+    assert "test-demo-learner *" in out and "not the method's accuracy" in out
     assert "=== oracle (oracle) ===" in out and "Table 1: articulation errors" in out
     assert "Table 2: part segmentation" in out
     row = next(line for line in out.splitlines() if line.startswith("oracle (oracle)"))
@@ -65,5 +67,16 @@ def test_run_methods(tiny_split, tmp_path, capsys):
     assert json.loads((tmp_path / "reports" / "oracle.json").read_text())["method"]["name"] == \
         "oracle"
     # A second run finds the learner's checkpoint and does not train again.
-    run_methods(tmp_path, files, 1, methods=["test-demo-learner"])
+    run_methods(tmp_path, files, train_missing=True, methods=["test-demo-learner"])
     assert "training with its demo recipe" not in capsys.readouterr().out
+
+
+def test_run_methods_without_training_skips_learners_that_have_no_checkpoint(
+    tiny_split, tmp_path, capsys
+):
+    files = {k: str(v) for k, v in tiny_split.items()}
+    results = run_methods(tmp_path, files, methods=["geometric", "test-demo-learner"])
+    out = capsys.readouterr().out
+    assert sorted(results) == ["geometric"]
+    assert "skip test-demo-learner: learns and has no checkpoint" in out
+    assert not (tmp_path / "runs" / "test-demo-learner").exists()

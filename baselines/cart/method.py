@@ -141,5 +141,6 @@ class CartMethod(Predictor):
 
 class CartNoTTSAMethod(CartMethod):
     name = "cart-no-ttsa"
+    checkpoint_of = "cart"
     summary = "Cart without Test-time State Adaptation (the paper's ablation; same training)"
     default_config: dict[str, Any] = {**CartMethod.default_config, "ttsa": False}

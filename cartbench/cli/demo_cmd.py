@@ -13,6 +13,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/demo", help="working folder (default out/demo)")
     p.add_argument("--preset", default="demo", help="generation preset (default demo)")
     p.add_argument("--workers", type=int, default=2, help="generation processes (default 2)")
+    p.add_argument("--no-train", action="store_true",
+                   help="skip the learning methods that have no checkpoint in OUT/runs/<name> "
+                        "(by default they are trained there with their small demo recipes)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,5 +41,5 @@ def run(args: argparse.Namespace) -> int:
     print("[3/3] methods")
     from cartbench.demo import run_methods
 
-    run_methods(out, report.files, workers=args.workers)
+    run_methods(out, report.files, train_missing=not args.no_train)
     return 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from cartbench import __version__
@@ -44,7 +45,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Threads per process for torch/OpenMP unless the user sets OMP_NUM_THREADS. Measured on a
+#: 2-core machine with other processes running: the sparse U-Net's forward took 21.8 s with 2
+#: threads and 0.09 s with 1 (baselines/cart/README.md). Set before torch is ever imported.
+DEFAULT_THREADS = "1"
+
+
 def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("OMP_NUM_THREADS", DEFAULT_THREADS)
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):

@@ -124,11 +124,14 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
                          "folder written by `cartbench train`, got neither")
 
 
-def check_compatible(ckpt: Checkpoint, method: str, K: int, data_path: Path) -> None:
-    """Refuse a checkpoint of another method, or one trained for another K."""
-    if ckpt.meta["method"] != method:
+def check_compatible(ckpt: Checkpoint, method: str, K: int, data_path: Path,
+                     also: str | None = None) -> None:
+    """Refuse a checkpoint of another method (``also`` names one more accepted method), or one
+    trained for another K."""
+    accepted = [m for m in (method, also) if m]
+    if ckpt.meta["method"] not in accepted:
         raise CartbenchError(f"{ckpt.path}: a checkpoint of method {ckpt.meta['method']!r}, "
-                             f"expected one of {method!r}")
+                             f"expected one of {', '.join(map(repr, accepted))}")
     if int(ckpt.meta["K"]) != int(K):
         raise CartbenchError(f"{ckpt.path}: trained for K = {ckpt.meta['K']} state nodes, but "
                              f"{data_path} has K = {K}")

@@ -102,8 +102,13 @@ def _load(cls: type[Predictor], instance: Predictor | None, config: dict | None,
             raise CartbenchError(f"method {cls.name!r} learns; give --checkpoint (a folder "
                                  f"written by `cartbench train --method {cls.name}`)")
         ckpt = read_checkpoint(checkpoint)
-        check_compatible(ckpt, cls.name, info.K, info.path)
-        predictor = instance or cls({**ckpt.meta["config"], **(config or {})})
+        check_compatible(ckpt, cls.name, info.K, info.path, also=cls.checkpoint_of)
+        trained = dict(ckpt.meta["config"])
+        if ckpt.meta["method"] != cls.name:
+            # An ablation on another method's checkpoint: its own differing defaults win.
+            source = get_method(ckpt.meta["method"]).default_config
+            trained.update({k: v for k, v in cls.default_config.items() if source.get(k) != v})
+        predictor = instance or cls({**trained, **(config or {})})
         predictor.load(ckpt.state_dir)
         return predictor, ckpt
     if checkpoint is not None:

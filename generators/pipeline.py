@@ -205,6 +205,13 @@ def run_shard(task: ShardTask) -> ShardResult:
                     rng = np.random.default_rng(seed + attempt)
                     try:
                         maker = maker_for(ref)
+                    except CartbenchError as exc:
+                        # Cannot load, render, or has no part of the commanded joint types:
+                        # never tried again in this shard.
+                        dead[ref.object_id] = str(exc)
+                        rejected.append((ref.object_id, str(exc)))
+                        continue
+                    try:
                         sample = maker.make(
                             rng,
                             f"{task.category}/{ref.object_id}/{i:06d}",
@@ -217,9 +224,6 @@ def run_shard(task: ShardTask) -> ShardResult:
                         )
                         break
                     except SampleRejected as exc:
-                        rejected.append((ref.object_id, str(exc)))
-                    except CartbenchError as exc:
-                        dead[ref.object_id] = str(exc)
                         rejected.append((ref.object_id, str(exc)))
                 if sample is None:
                     raise CartbenchError(

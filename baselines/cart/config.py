@@ -11,6 +11,11 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 from cartbench.errors import CartbenchError
 
+#: Art-Net axis-loss variants (see :class:`ArtNetConfig`).
+AXIS_LOSSES = ("signed", "sign_agnostic")
+#: What a stored configuration that predates ``artnet.axis_loss`` was trained with.
+LEGACY_AXIS_LOSS = "signed"
+
 
 @dataclass(frozen=True)
 class SegNetConfig:
@@ -25,7 +30,14 @@ class SegNetConfig:
 @dataclass(frozen=True)
 class ArtNetConfig:
     """Art-Net: PointNet++ SSG levels ``(npoint, radius, nsample, mlp)``, propagation widths,
-    command-MLP width and per-head hidden width."""
+    command-MLP width and per-head hidden width.
+
+    ``axis_loss``: ``"signed"`` (default) is the paper's Eq. (5) as written;
+    ``"sign_agnostic"`` (README.md "Sign-agnostic axis loss", an option measured once and not
+    better overall at the CPU budget) scores axes by ``arccos(|u_hat . u|)``, flips the motion
+    target with the predicted orientation, and votes per-point axes sign-consistently. A stored
+    configuration without the field (older checkpoints) means ``"signed"``.
+    """
 
     sa_levels: tuple[tuple, ...] = (
         (512, 0.08, 16, (32, 32, 64)),
@@ -35,6 +47,12 @@ class ArtNetConfig:
     fp_widths: tuple[tuple[int, ...], ...] = ((128, 128), (128, 64), (64, 64))
     command_width: int = 64
     head_width: int = 64
+    axis_loss: str = "signed"
+
+    def __post_init__(self) -> None:
+        if self.axis_loss not in AXIS_LOSSES:
+            raise ValueError(f"artnet.axis_loss must be one of {', '.join(AXIS_LOSSES)}, "
+                             f"got {self.axis_loss!r}")
 
 
 @dataclass(frozen=True)
@@ -83,6 +101,9 @@ class CartConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> CartConfig:
+        d = dict(d)
+        if isinstance(d.get("artnet"), dict) and "axis_loss" not in d["artnet"]:
+            d["artnet"] = {**d["artnet"], "axis_loss": LEGACY_AXIS_LOSS}
         try:
             return _build(cls, d)
         except (TypeError, ValueError) as exc:
@@ -191,5 +212,5 @@ def recipe(name: str) -> CartConfig:
     return RECIPES[name]()
 
 
-__all__ = ["ArtNetConfig", "CartConfig", "ClusterConfig", "RECIPES", "SegNetConfig",
-           "StageConfig", "TTSAConfig", "recipe", "replace"]
+__all__ = ["AXIS_LOSSES", "ArtNetConfig", "CartConfig", "ClusterConfig", "LEGACY_AXIS_LOSS",
+           "RECIPES", "SegNetConfig", "StageConfig", "TTSAConfig", "recipe", "replace"]

@@ -4,7 +4,9 @@
 nodes K. ``predict(points, commands, ttsa=...)`` answers one cloud (N, 3) in D, sample frame:
 a part label per point (0 static, 1..M), a confidence per part and, per command, the voted
 joint type, unit axis, pivot (revolute) and signed motion. Per-point predictions are averaged
-over the part's points and directions normalised afterwards.
+over the part's points and directions normalised afterwards; with the sign-agnostic axis loss
+(``cfg.artnet.axis_loss``) each point's axis and motion are first flipped to the dominant
+orientation (:func:`consistent_signs`).
 """
 
 from __future__ import annotations
@@ -42,19 +44,47 @@ class CartAnswer:
     manipulated_points: np.ndarray
 
 
-def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor
-         ) -> tuple[bool, torch.Tensor, torch.Tensor | None, torch.Tensor]:
-    """Voted (revolute?, unit axis, pivot or None, motion) of command ``c`` over points ``idx``."""
+def consistent_signs(axes: torch.Tensor) -> torch.Tensor:
+    """Per-point signs (M,) of +-1 that turn the unit votes ``axes`` (M, 3) to one orientation.
+
+    The line is the principal eigenvector of ``sum u u^T`` (sign-blind); each vote is flipped
+    to the side of it that the majority of votes lies on (a tie keeps the first vote's side).
+    """
+    _, vecs = torch.linalg.eigh(axes.T.double() @ axes.double())
+    dot = axes.double() @ vecs[:, -1]
+    s = torch.where(dot < 0, -1.0, 1.0).double()
+    total = float(s.sum())
+    if total < 0 or (total == 0 and float(s[0]) < 0):
+        s = -s
+    return s.to(axes.dtype)
+
+
+def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor,
+         sign_consistent: bool = False
+         ) -> tuple[bool, torch.Tensor, torch.Tensor | None, torch.Tensor, torch.Tensor | None]:
+    """Voted (revolute?, unit axis, pivot or None, motion, per-point signs or None) of command
+    ``c`` over points ``idx``.
+
+    ``sign_consistent`` (models trained with the sign-agnostic axis loss, whose per-point
+    ``(u, phi)`` and ``(-u, -phi)`` are equally right): each point's axis and motion are
+    flipped by :func:`consistent_signs` before averaging, so opposite votes do not cancel; the
+    signs (M,) are returned for TTSA. Otherwise votes are averaged as they come (Eq. 5 as
+    written trains them to one orientation) and the signs are None.
+    """
     prismatic = bool(torch.sigmoid(out.type_logit[0, c, idx]).mean() > 0.5)
+    axes = (out.prismatic_axis if prismatic else out.revolute_axis)[0, c, idx]
+    motions = out.motion[0, c, idx]
+    signs = consistent_signs(axes) if sign_consistent else None
+    if signs is not None:
+        axes, motions = axes * signs[:, None], motions * signs
+    axis = axes.mean(0)
     if prismatic:
-        axis = out.prismatic_axis[0, c, idx].mean(0)
         pivot = None
     else:
-        axis = out.revolute_axis[0, c, idx].mean(0)
         feet = points[idx] + out.proj_dist[0, c, idx, None] * out.proj_dir[0, c, idx]
         pivot = feet.mean(0)
     axis = axis / axis.norm().clamp(min=1e-9)
-    return not prismatic, axis, pivot, out.motion[0, c, idx].mean()
+    return not prismatic, axis, pivot, motions.mean(), signs
 
 
 class CartModel:
@@ -93,9 +123,10 @@ class CartModel:
         for c, (pi, k) in enumerate(commands):
             idx_np = clusters.part_of_point(pts_np, int(pi))
             idx = torch.as_tensor(idx_np, device=self.device)
-            revolute, axis, pivot, motion = vote(out, c, idx, pts)
+            revolute, axis, pivot, motion, signs = vote(
+                out, c, idx, pts, self.cfg.artnet.axis_loss == "sign_agnostic")
             parts.append(PartJoint(idx, revolute, axis, pivot if revolute else axis * 0,
-                                   k / (self.K - 1)))
+                                   k / (self.K - 1), signs))
             answers.append(CommandAnswer(
                 "revolute" if revolute else "prismatic", axis.cpu().numpy().astype(np.float64),
                 None if pivot is None else pivot.cpu().numpy().astype(np.float64),

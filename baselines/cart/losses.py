@@ -38,15 +38,34 @@ def seg_loss(out: SegOutput, movable: torch.Tensor, state: torch.Tensor,
             "offset": lo_dist, "offset_dir": lo_dir}
 
 
+def orientation_sign(pred_axis: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:
+    """``sign(pred_axis . axis)`` per point (+1 where the dot is exactly 0), detached.
+
+    ``pred_axis`` (B, C, N, 3), ``axis`` (B, C, 1, 3); returns (B, C, N).
+    """
+    dot = (pred_axis * axis).sum(-1).detach()
+    return torch.where(dot < 0, -torch.ones_like(dot), torch.ones_like(dot))
+
+
 def art_loss(out: ArtOutput, points: torch.Tensor, part_mask: torch.Tensor,
              command_mask: torch.Tensor, joint_type: torch.Tensor, axis: torch.Tensor,
-             pivot: torch.Tensor, motion: torch.Tensor) -> dict[str, torch.Tensor]:
+             pivot: torch.Tensor, motion: torch.Tensor, axis_loss: str = "signed"
+             ) -> dict[str, torch.Tensor]:
     """Eq. (5) over the points of each commanded part.
 
     ``points`` (B, N, 3); ``part_mask`` (B, C, N) the part's points; ``command_mask`` (B, C);
     labels per command: ``joint_type`` (B, C) 0 revolute / 1 prismatic, ``axis`` (B, C, 3),
     ``pivot`` (B, C, 3) (NaN for prismatic), ``motion`` (B, C).
+
+    ``axis_loss`` ``"signed"``: Eq. (5) as written, ``arccos(u_hat . u)`` and motion target
+    ``phi``. ``"sign_agnostic"``: ``arccos(|u_hat . u|)`` and motion target ``s * phi`` with
+    ``s = sign(u_hat . u)`` per point (detached; the revolute axis head for revolute commands,
+    the prismatic one for prismatic), so ``(u_hat, phi_hat) = (-u, -phi)`` costs nothing. The
+    rotation term is invariant to ``(u, phi) -> (-u, -phi)`` and the same in both.
     """
+    if axis_loss not in ("sign_agnostic", "signed"):
+        raise ValueError(f"axis_loss must be 'sign_agnostic' or 'signed', got {axis_loss!r}")
+    agnostic = axis_loss == "sign_agnostic"
     w = (part_mask & command_mask.unsqueeze(-1)).to(points.dtype)  # (B, C, N)
     per_cmd = w.sum(-1).clamp(min=1)
 
@@ -62,9 +81,17 @@ def art_loss(out: ArtOutput, points: torch.Tensor, part_mask: torch.Tensor,
     l_type = avg(F.binary_cross_entropy_with_logits(
         out.type_logit, is_pri.unsqueeze(-1).expand_as(out.type_logit).to(points.dtype),
         reduction="none"), all_cmd)
-    l_mot = avg((out.motion - motion.unsqueeze(-1)).abs(), all_cmd)
     u = axis.unsqueeze(2)  # (B, C, 1, 3)
-    l_pri = avg(safe_arccos((out.prismatic_axis * u).sum(-1)), is_pri)
+    cos_pri = (out.prismatic_axis * u).sum(-1)
+    cos_rev = (out.revolute_axis * u).sum(-1)
+    target = motion.unsqueeze(-1)
+    if agnostic:
+        sign = torch.where(is_pri.unsqueeze(-1), orientation_sign(out.prismatic_axis, u),
+                           orientation_sign(out.revolute_axis, u))
+        target = sign * target
+        cos_pri, cos_rev = cos_pri.abs(), cos_rev.abs()
+    l_mot = avg((out.motion - target).abs(), all_cmd)
+    l_pri = avg(safe_arccos(cos_pri), is_pri)
 
     p = points.unsqueeze(1)  # (B, 1, N, 3)
     v = torch.nan_to_num(pivot).unsqueeze(2)
@@ -72,7 +99,7 @@ def art_loss(out: ArtOutput, points: torch.Tensor, part_mask: torch.Tensor,
     to_axis = foot - p
     d_gt = to_axis.norm(dim=-1)
     z_gt = to_axis / d_gt.clamp(min=1e-6).unsqueeze(-1)
-    l_ori = avg(safe_arccos((out.revolute_axis * u).sum(-1)), is_rev)
+    l_ori = avg(safe_arccos(cos_rev), is_rev)
     l_z = avg(safe_arccos((out.proj_dir * z_gt).sum(-1)), is_rev)
     l_d = avg((out.proj_dist - d_gt).abs(), is_rev)
     shifted = p + out.proj_dist.unsqueeze(-1) * out.proj_dir

@@ -193,7 +193,8 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, masks: dict[int, np.ndarray], 
         b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
         out = artnet(b["points"], b["command_target_node"])
         return art_loss(out, b["points"], part, b["command_mask"], b["command_joint_type"],
-                        b["command_axis"], b["command_pivot"], b["command_motion"])
+                        b["command_axis"], b["command_pivot"], b["command_motion"],
+                        cfg.artnet.axis_loss)
 
     return _stage_loop("artnet", cfg.art_train, artnet, ds, cfg.seed + 1, step, on_step)
 

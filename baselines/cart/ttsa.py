@@ -5,9 +5,11 @@ features of their points, a copy of the motion head is tuned for ``steps`` Adam 
 parts are moved by the voted motions, Seg-Net (frozen, eval mode) re-estimates the state of
 each moved part (mean of its points' states), and the loss is the mean absolute gap to the
 commanded states ``k / (K - 1)``. Gradients reach the motion head through the moved point
-coordinates. The gap is re-measured after the last step; the motions with the smallest
-measured gap are returned (``keep_best``; the gap needs no labels). Nothing outside the copy
-changes, so each sample adapts from the trained head.
+coordinates; each part's motion is voted as in inference (mean over its points, each flipped
+by its ``motion_sign`` when the vote was sign-consistent, so the voted axis and the adapted
+motion stay a matching pair). The gap is re-measured after the last step; the motions with
+the smallest measured gap are returned (``keep_best``; the gap needs no labels). Nothing
+outside the copy changes, so each sample adapts from the trained head.
 """
 
 from __future__ import annotations
@@ -24,13 +26,16 @@ from baselines.cart.segnet import SegNet
 
 @dataclass
 class PartJoint:
-    """A commanded part: point indices (M,), joint, commanded normalised state."""
+    """A commanded part: point indices (M,), joint, commanded normalised state, and optional
+    per-point signs (M,) of +-1 that the vote applied to each point's motion (sign-consistent
+    voting; None: all +1), so the adapted motion is voted the same way."""
 
     index: torch.Tensor
     revolute: bool
     axis: torch.Tensor
     pivot: torch.Tensor
     target_state: float
+    motion_sign: torch.Tensor | None = None
 
 
 @dataclass
@@ -58,6 +63,14 @@ def state_gap(segnet: SegNet, points: torch.Tensor, parts: list[PartJoint],
     return torch.stack(gaps).mean()
 
 
+def part_motion(head: nn.Module, fused: torch.Tensor, part: PartJoint) -> torch.Tensor:
+    """The part's voted motion from head outputs on its points' features ``fused`` (M, F)."""
+    m = head(fused).squeeze(-1)
+    if part.motion_sign is not None:
+        m = m * part.motion_sign
+    return m.mean()
+
+
 def adapt_motion(segnet: SegNet, motion_head: nn.Module, points: torch.Tensor,
                  fused: list[torch.Tensor], parts: list[PartJoint], steps: int, lr: float,
                  keep_best: bool = True) -> TTSAResult:
@@ -77,7 +90,7 @@ def adapt_motion(segnet: SegNet, motion_head: nn.Module, points: torch.Tensor,
     history: list[tuple[float, list[float]]] = []
     try:
         for step in range(steps + 1):
-            motions = [head(f).mean() for f in fused]
+            motions = [part_motion(head, f, p) for f, p in zip(fused, parts, strict=True)]
             if step == steps:
                 with torch.no_grad():
                     gap = state_gap(segnet, points, parts, motions)

@@ -30,3 +30,20 @@ def tiny_split(tmp_path_factory) -> dict[str, Path]:
                                     library_per_category=3)
     report = generate(config, tmp_path_factory.mktemp("tiny_split"), progress=False)
     return {name: Path(path) for name, path in report.files.items()}
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Keep torch at one thread in every test, even if OMP_NUM_THREADS was set otherwise or a
+    test changed it: competing threads on a busy 2-core machine are orders of magnitude slower
+    (results do not change)."""
+    import sys
+
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -27,14 +27,6 @@ from cartbench.predictions.reader import open_predictions
 from cartbench.predictions.validate import validate
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 @pytest.fixture(scope="module")
 def laptop_split(tmp_path_factory):
     """Laptops (one revolute lid: a fixed structure) and storage (a varying drawer count)."""

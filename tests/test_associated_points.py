@@ -26,14 +26,6 @@ from cartbench.predictions.validate import validate
 TINY = {"recipe": "tiny", "seg_steps": 15, "head_steps": 15, "num_threads": 1}
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def test_association_targets_by_hand():
     # A vertical hinge through (0.5, 0, *) and a prismatic part made of the last two points.
     pts = np.array([[0.5, 0.05, 0.3],   # 0.05 from the hinge

@@ -24,16 +24,6 @@ from cartbench.errors import CartbenchError
 CLAMP_FLOOR = math.acos(1 - 1e-4)  # the smallest value the clamped arccos terms can take
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One torch thread: many small ops per step make multi-threaded runs on a busy 2-core
-    machine orders of magnitude slower (threads wait on each other); results do not change."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
-
-
 @pytest.fixture(scope="module")
 def batch(tiny_split):
     """Two training clouds cut to every 4th point (256), so overfitting takes seconds."""

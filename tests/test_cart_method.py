@@ -7,7 +7,6 @@ import shutil
 
 import numpy as np
 import pytest
-import torch
 
 from cartbench.cli.main import main
 from cartbench.errors import CartbenchError
@@ -15,16 +14,6 @@ from cartbench.predictions import open_predictions
 from cartbench.predictor import InputCommand, InputSample, create, get_method
 
 QUICK = json.dumps({"seg_train.steps": 6, "art_train.steps": 6})
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One torch thread: many small ops per step make multi-threaded runs on a busy 2-core
-    machine orders of magnitude slower (threads wait on each other); results do not change."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 @pytest.fixture(scope="module")

@@ -16,14 +16,6 @@ from cartbench.predictions.reader import open_predictions
 from cartbench.predictions.validate import validate
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def _toy_pairs(rng: np.random.Generator, b: int, n: int = 256):
     """A slab (static) and a plate above it (mobile) that slides by m along +x between the
     clouds: (before, after, plate mask, m). Only the pair reveals m."""

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
 
 from baselines.common.pointnet2 import (
@@ -13,16 +12,6 @@ from baselines.common.pointnet2 import (
     farthest_point_sample,
     three_nn_interpolate,
 )
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One torch thread: many small ops per step make multi-threaded runs on a busy 2-core
-    machine orders of magnitude slower (threads wait on each other); results do not change."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 def _naive_fps(p: np.ndarray, m: int) -> list[int]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import pytest
 import torch
 import torch.nn.functional as F
 
@@ -16,16 +15,6 @@ from baselines.common.sparse_unet import (
 )
 
 G = 8  # dense grid edge
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """One torch thread: many small ops per step make multi-threaded runs on a busy 2-core
-    machine orders of magnitude slower (threads wait on each other); results do not change."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
 
 
 def _random_sites(seed: int, batch: int = 2, count: int = 60) -> torch.Tensor:

@@ -25,15 +25,6 @@ from cartbench.predictions.validate import validate
 TINY = {"recipe": "tiny", "seg_steps": 15, "head_steps": 15, "num_threads": 1}
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One torch thread: the machine's cores are shared, and oversubscription is slow."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def test_state_difference_motion_revolute_uses_the_90_degree_range():
     assert state_difference_motion(0.25, 1.0, 0, prismatic_range=123.0) == pytest.approx(
         0.75 * math.pi / 2)

@@ -109,8 +109,16 @@ def check_url(url: str | None, what: str) -> str | None:
     return url
 
 
+TOKEN_PREFIX = "cbt_"
+
+
 def new_token() -> str:
-    return secrets.token_urlsafe(32)
+    """A fresh team token: ``cbt_`` and 43 URL-safe characters.
+
+    The prefix keeps a token from starting with ``-``, which a shell command line
+    (``--token -x...``) would read as an option.
+    """
+    return TOKEN_PREFIX + secrets.token_urlsafe(32)
 
 
 def hash_token(token: str) -> str:

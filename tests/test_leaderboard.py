@@ -190,6 +190,14 @@ def test_names_and_links(tmp_path, split, preds):
     assert _n_submissions(b) == 0
 
 
+def test_tokens_can_be_typed_after_an_option_flag():
+    # secrets.token_urlsafe can start with "-", which argparse reads as a flag:
+    # CI once failed on exactly that; the prefix rules it out for every token.
+    tokens = [rules.new_token() for _ in range(2000)]
+    assert all(t.startswith("cbt_") and len(t) == 47 for t in tokens)
+    assert len(set(tokens)) == len(tokens)
+
+
 def test_tokens_guard_every_change(tmp_path, split, preds):
     b, tok, tok_b = _board(tmp_path, split)
     row = b.store.team("alpha")

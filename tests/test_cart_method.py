@@ -112,3 +112,24 @@ def test_a_model_for_another_K_is_refused(trained):
                          (InputCommand(0, pts[0], 1, 0.25),), K=5, row=0, seed=0)
     with pytest.raises(CartbenchError, match="K = 5 .* trained for K = 3"):
         method.predict(sample)
+
+
+def test_state_difference_shares_carts_segnet_and_refuses_another_recipes(trained, tiny_split,
+                                                                          tmp_path):
+    import torch
+
+    from baselines.cart.checkpoint import load_cart
+    from baselines.cart.config import recipe
+    from baselines.state_difference.segstage import load_segnet_weights
+    from cartbench.harness import train
+
+    cfg = {"recipe": "tiny", "seg_steps": 15, "head_steps": 3, "num_threads": 1,
+           "segnet_from": str(trained)}
+    r = train("state-difference", tiny_split["train"], None, tmp_path / "sd", config=cfg,
+              progress=False)
+    sd = torch.load(r.final.state_dir / "weights.pt", weights_only=True)["segnet"]
+    cart, _ = load_cart(trained / "final" / "state" / "cart.pt")
+    for k, v in cart.segnet.state_dict().items():
+        assert torch.equal(v, sd[k]), k
+    with pytest.raises(CartbenchError, match="expected a Seg-Net trained with"):
+        load_segnet_weights(trained, recipe("default").segnet)

@@ -81,7 +81,7 @@ def train_or_share_segnet(method: Predictor, segnet: SegNet, data: TrainData, ru
     cfg = method.cfg
     st = seg_stage(cfg)
     if cfg.get("segnet_from"):
-        load_weights(segnet, load_segnet_weights(cfg["segnet_from"]), "Seg-Net",
+        load_weights(segnet, load_segnet_weights(cfg["segnet_from"], segnet.cfg), "Seg-Net",
                      str(cfg["segnet_from"]))
         return {"stage": "segnet", "shared_from": str(cfg["segnet_from"])}
     if run is not None and run.start_step >= st.steps:

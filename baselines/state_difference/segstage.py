@@ -3,9 +3,9 @@
 Training uses Cart's network (:class:`baselines.cart.segnet.SegNet`) and loss
 (:func:`baselines.cart.losses.seg_loss`, Eq. 1-2) unchanged; inference clusters with Cart's
 :func:`baselines.cart.clustering.cluster_parts`. A method may instead take the Seg-Net of an
-earlier checkpoint (``segnet_from``: a checkpoint or training folder of ``state-difference`` or
-``associated-points``), so that two baselines can share one Seg-Net, as in the paper, where
-both reuse Cart's.
+earlier checkpoint (``segnet_from``: a checkpoint or training folder of ``cart``,
+``state-difference`` or ``associated-points``), so that the baselines can share one Seg-Net, as
+in the paper, where both reuse Cart's.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from baselines.cart.clustering import Clusters, cluster_parts
-from baselines.cart.config import ClusterConfig
+from baselines.cart.config import CartConfig, ClusterConfig, SegNetConfig
 from baselines.cart.losses import seg_loss
 from baselines.cart.segnet import SegNet
 from baselines.state_difference.shared import Batch, load_state
@@ -64,13 +64,38 @@ def segment(segnet: SegNet, points: np.ndarray, cluster: ClusterConfig,
     return res
 
 
-def load_segnet_weights(path: str | Path) -> dict:
-    """The Seg-Net state dict of a checkpoint (or training folder) of one of these baselines."""
+def load_segnet_weights(path: str | Path, expected: SegNetConfig | None = None) -> dict:
+    """The Seg-Net state dict of a checkpoint (or training folder) of one of these baselines
+    or of ``cart`` / ``cart-no-ttsa`` (their ``cart.pt``; a Cart run checkpointed after its
+    Seg-Net stage is enough).
+
+    ``expected``: the Seg-Net configuration the weights must have been trained with; a Cart
+    checkpoint records its own, and one that differs (say, another voxel size, which the
+    weights' shapes alone would not reveal) is refused.
+    """
     from cartbench.harness.checkpoints import read_checkpoint
 
     ckpt = read_checkpoint(path)
+    cart_file = Path(ckpt.state_dir) / "cart.pt"
+    if cart_file.is_file():
+        return _cart_segnet_weights(cart_file, expected)
     weights, _ = load_state(ckpt.state_dir)
     if "segnet" not in weights:
         raise CartbenchError(f"{path}: checkpoint of {ckpt.meta['method']!r} holds no Seg-Net "
-                             f"(expected one of state-difference or associated-points)")
+                             f"(expected one of cart, state-difference or associated-points)")
     return weights["segnet"]
+
+
+def _cart_segnet_weights(cart_file: Path, expected: SegNetConfig | None) -> dict:
+    try:
+        blob = torch.load(cart_file, map_location="cpu", weights_only=True)
+        weights, stored = blob["segnet"], blob["config"]["segnet"]
+    except (OSError, RuntimeError, EOFError, KeyError, TypeError, ValueError) as exc:
+        raise CartbenchError(f"{cart_file}: unreadable Cart checkpoint ({exc})") from exc
+    if expected is not None:
+        stored_cfg = CartConfig.from_dict({"segnet": stored}).segnet
+        if stored_cfg != expected:
+            raise CartbenchError(
+                f"{cart_file}: expected a Seg-Net trained with {expected}, but this Cart "
+                f"checkpoint's Seg-Net has {stored_cfg}; share a Seg-Net of the same recipe")
+    return weights

@@ -18,7 +18,26 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from cartbench.errors import CartbenchError
+from cartbench.errors import CartbenchError, DataFormatError
+
+
+def open_readable(path: Path, what: str) -> h5py.File:
+    """Open ``path`` read-only, or raise :class:`DataFormatError` naming the file and what
+    it should have been (``what``: "data file", "prediction file")."""
+    if not path.is_file():
+        raise DataFormatError(f"{path}: no such {what}")
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise DataFormatError(
+            f"{path}: not a readable HDF5 file (truncated or corrupted?): {exc}"
+        ) from exc
+
+
+def read_column(h5: h5py.File, key: str) -> np.ndarray:
+    """A whole dataset as an array (strings as an object array of ``str``)."""
+    ds = h5[key]
+    return np.array(ds.asstr()[()], dtype=object) if ds.dtype.kind == "O" else ds[()]
 
 
 class AtomicTableFile:

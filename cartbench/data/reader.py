@@ -23,6 +23,7 @@ from cartbench.data.sample import (
 )
 from cartbench.data.schema import FILE_KINDS, FORMAT_NAME, FORMAT_VERSION, TABLES
 from cartbench.errors import DataFormatError
+from cartbench.h5io import open_readable, read_column
 
 REGENERATE_HINT = (
     "regenerate it with this cartbench version: `cartbench generate --preset <name> --out DIR` "
@@ -112,14 +113,7 @@ class SplitFile:
 
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
-        if not self.path.is_file():
-            raise DataFormatError(f"{self.path}: no such data file")
-        try:
-            self._h5 = h5py.File(self.path, "r")
-        except OSError as exc:
-            raise DataFormatError(
-                f"{self.path}: not a readable HDF5 file (truncated or corrupted?): {exc}"
-            ) from exc
+        self._h5 = open_readable(self.path, "data file")
         try:
             self.info = read_info(self.path, self._h5)
             for table in TABLES:
@@ -148,17 +142,12 @@ class SplitFile:
 
     def _column(self, key: str) -> np.ndarray:
         if key not in self._cache:
-            try:
-                ds = self._h5[key]
-            except KeyError as exc:
+            if key not in self._h5:
                 raise DataFormatError(
                     f"{self.path}: dataset {key} is not in this {self.info.kind} file"
-                ) from exc
+                )
             try:
-                if ds.dtype.kind == "O":
-                    self._cache[key] = np.array(ds.asstr()[()], dtype=object)
-                else:
-                    self._cache[key] = ds[()]
+                self._cache[key] = read_column(self._h5, key)
             except OSError as exc:
                 raise DataFormatError(
                     f"{self.path}: cannot read {key} (corrupted?): {exc}"

@@ -12,10 +12,10 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from cartbench.errors import DataFormatError
+from cartbench.h5io import open_readable, read_column
 from cartbench.predictions.schema import FORMAT_NAME, FORMAT_VERSION, JOINT_TYPE_NAMES
 from cartbench.predictions.writer import CommandPrediction
 
@@ -55,14 +55,7 @@ class PredictionFile:
 
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
-        if not self.path.is_file():
-            raise DataFormatError(f"{self.path}: no such prediction file")
-        try:
-            self._h5 = h5py.File(self.path, "r")
-        except OSError as exc:
-            raise DataFormatError(
-                f"{self.path}: not a readable HDF5 file (truncated or corrupted?): {exc}"
-            ) from exc
+        self._h5 = open_readable(self.path, "prediction file")
         try:
             a = self._h5.attrs
             if _s(a.get("format", "")) != FORMAT_NAME:
@@ -99,10 +92,7 @@ class PredictionFile:
     def _column(self, key: str) -> np.ndarray:
         if key not in self._cache:
             try:
-                ds = self._h5[key]
-                self._cache[key] = (
-                    np.array(ds.asstr()[()], dtype=object) if ds.dtype.kind == "O" else ds[()]
-                )
+                self._cache[key] = read_column(self._h5, key)
             except (KeyError, OSError) as exc:
                 raise DataFormatError(f"{self.path}: cannot read {key}: {exc}") from exc
         return self._cache[key]

@@ -133,3 +133,25 @@ def test_state_difference_shares_carts_segnet_and_refuses_another_recipes(traine
         assert torch.equal(v, sd[k]), k
     with pytest.raises(CartbenchError, match="expected a Seg-Net trained with"):
         load_segnet_weights(trained, recipe("default").segnet)
+
+
+def test_predict_time_overrides_change_inference_settings_only(trained, tiny_split, tmp_path):
+    from cartbench.harness import predict
+
+    labels = {}
+    for radius in (0.005, 0.5):
+        out = tmp_path / f"r{radius}.h5"
+        res = predict("cart-no-ttsa", tiny_split["test_public"], out, checkpoint=trained,
+                      config={"overrides": {"cluster.radius": radius}}, progress=False)
+        assert res is not None
+        with open_predictions(out) as p:
+            assert p.info.settings["config"]["overrides"] == {"cluster.radius": radius}
+            labels[radius] = p.point_part(np.arange(4))
+    # A huge radius links every movable point into one cluster; a tiny one leaves clusters
+    # under min_points (16), which drop to static: fewer points carry a part label.
+    assert (labels[0.005] > 0).sum() < (labels[0.5] > 0).sum()
+    assert (labels[0.5].max(axis=1) <= 1).all()
+    with pytest.raises(CartbenchError, match="only cluster.\\*, ttsa.\\* settings can change"):
+        predict("cart-no-ttsa", tiny_split["test_public"], tmp_path / "bad.h5",
+                checkpoint=trained, config={"overrides": {"artnet.head_width": 7}},
+                progress=False)

@@ -7,7 +7,8 @@ the ``ttsa`` setting. Settings (``--set KEY=VALUE``):
 - ``recipe``: ``"default"`` (2-core CPU, <= 30 min on the default preset), ``"paper"`` (GPU
   scale, ``--device cuda``) or ``"tiny"`` (smoke tests);
 - ``overrides``: dotted :class:`~baselines.cart.config.CartConfig` overrides, e.g.
-  ``{"seg_train.steps": 200, "cluster.radius": 0.04}``;
+  ``{"seg_train.steps": 200, "cluster.radius": 0.04}``; with a checkpoint (``predict``) only
+  the inference-time ``cluster.*`` and ``ttsa.*`` may differ from the checkpoint's;
 - ``ttsa``: adapt the motion head at test time; ``ttsa_steps``, ``ttsa_lr``: None = the
   recipe's values.
 
@@ -37,6 +38,25 @@ _SEG_KEYS = ("total", "class", "state", "offset", "offset_dir")
 _ART_KEYS = ("total", "type", "motion", "prismatic_axis", "revolute_axis", "proj_dir",
              "proj_dist", "point_axis", "rotation")
 _LOG_EVERY = 10
+
+
+#: Settings a loaded checkpoint may change: they act only at inference.
+INFERENCE_PREFIXES = ("cluster.", "ttsa.")
+
+
+def inference_overrides(cfg: CartConfig, overrides: dict, where: str) -> CartConfig:
+    """``cfg`` (a checkpoint's) with the inference-time ``overrides`` (``cluster.*``,
+    ``ttsa.*``) applied. Any other override must agree with the checkpoint (the networks and
+    their training are fixed by it; the training run's own overrides are passed back here)."""
+    live = {k: v for k, v in overrides.items() if k.startswith(INFERENCE_PREFIXES)}
+    allowed = ", ".join(p + "*" for p in INFERENCE_PREFIXES)
+    for key, value in overrides.items():
+        if key not in live and cfg.with_overrides({key: value}) != cfg:
+            raise CartbenchError(
+                f"{where}: override {key!r} = {value!r} differs from the checkpoint's "
+                f"configuration; with trained weights only {allowed} settings can change "
+                f"(train again to change {key!r})")
+    return cfg.with_overrides(live)
 
 
 class CartMethod(Predictor):
@@ -111,6 +131,8 @@ class CartMethod(Predictor):
         if not file.is_file():
             raise CartbenchError(f"{path}: expected Cart weights {FILENAME}, found none")
         self.model, self.meta = load_cart(file)
+        self.model.cfg = inference_overrides(self.model.cfg, self.config["overrides"] or {},
+                                             str(file))
         self.cart_config = self.model.cfg
         self._segnet_done = bool(self.meta.get("train_log", {}).get("segnet_done", True))
 

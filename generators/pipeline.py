@@ -324,7 +324,7 @@ def merge_split(
                 for s in shard:
                     if kind == "public":
                         s.labels = None
-                        s.meta = {"yaw": s.meta["yaw"]}
+                        s.meta = {}
                         for c in s.commands:
                             c.part_id = c.motion = c.joint_type = c.axis = c.pivot = None
                     writer.add(s)

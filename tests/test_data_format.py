@@ -148,6 +148,11 @@ def test_public_file_has_no_labels_and_same_fingerprint(tmp_path):
             b.array("point_part")
         with h5py.File(pub) as h:
             assert "point_part" not in h["samples"] and "motion" not in h["commands"]
+            # The yaw would let a method undo the sample frame's random turn; the camera pose
+            # and the object's provenance would reveal it or the object.
+            for key in ("yaw", "camera_pose", "object_id", "seed", "scale_to_source"):
+                assert key not in h["samples"], key
+        assert b.sample(1).meta == {} and a.sample(1).meta["yaw"] == pytest.approx(0.5)
 
 
 def test_fingerprint_changes_with_inputs(tmp_path):

@@ -223,9 +223,10 @@ class SplitFile:
         after = None
         if self.info.has_after and with_after:
             after = self._row("samples/after_points", i)
-        meta = {"yaw": float(self._column("samples/yaw")[i])}
+        meta: dict = {}
         labels = None
         if self.has_labels:
+            meta["yaw"] = float(self._column("samples/yaw")[i])
             for key in ("source", "object_id", "object_split", "scale_to_source", "seed"):
                 v = self._column(f"samples/{key}")[i]
                 meta[key] = v.item() if hasattr(v, "item") else v

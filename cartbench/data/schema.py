@@ -41,7 +41,7 @@ SAMPLE_FIELDS: tuple[Field, ...] = (
     Field("source", STR, (), "meta"),
     Field("object_id", STR, (), "meta"),
     Field("object_split", STR, (), "meta"),
-    Field("yaw", np.float32, (), "row"),
+    Field("yaw", np.float32, (), "meta"),
     Field("scale_to_source", np.float64, (), "meta"),
     Field("seed", np.int64, (), "meta"),
     Field("camera_intrinsics", np.float32, (3, 3), "meta"),

@@ -151,7 +151,6 @@ class SplitWriter:
             "after_points": None
             if s.after_points is None
             else np.asarray(s.after_points, np.float32),
-            "yaw": float(meta.get("yaw", 0.0)),
             "command_start": self._h5.rows["commands"],
             "command_count": len(s.commands),
         }
@@ -169,6 +168,7 @@ class SplitWriter:
                 object_split=str(meta.get("object_split", "")),
                 scale_to_source=float(meta.get("scale_to_source", 1.0)),
                 seed=int(meta.get("seed", 0)),
+                yaw=float(meta.get("yaw", 0.0)),
                 camera_intrinsics=np.asarray(meta.get("camera_intrinsics", np.eye(3)), np.float32),
                 camera_size=np.asarray(meta.get("camera_size", (0, 0)), np.int32),
                 camera_pose=np.asarray(meta.get("camera_pose", np.eye(4)), np.float32),

@@ -2,7 +2,8 @@
 
 A :class:`GeneratorConfig` is everything that decides a generated file's bytes; it is stored as
 JSON in every file (``generator_config``) so the file can be rebuilt exactly. The generator id
-``cartbench-gen/1`` is bumped whenever the same configuration would give different bytes.
+``cartbench-gen/N`` (:data:`GENERATOR_ID`) is bumped whenever the same configuration would give
+different bytes; a configuration of another id is refused by ``generate``.
 
 Presets (sample counts are per category and split):
 
@@ -25,7 +26,9 @@ from cartbench.categories import CATEGORIES, check_categories
 from cartbench.errors import CartbenchError
 from generators.render.camera import CameraSettings
 
-GENERATOR_ID = "cartbench-gen/1"
+#: Version history: 1, first; 2, points (and after-points) are stored in a seeded random order,
+#: not the renderer's pixel order, and public files withhold the yaw.
+GENERATOR_ID = "cartbench-gen/2"
 SOURCES = ("builtin", "partnet-mobility", "shape2motion")
 SPLITS = ("train", "val", "test")
 

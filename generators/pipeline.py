@@ -30,7 +30,7 @@ from cartbench.categories import CATEGORIES
 from cartbench.data.reader import open_split
 from cartbench.data.writer import SplitWriter
 from cartbench.errors import CartbenchError, DataFormatError
-from generators.config import SPLITS, GeneratorConfig
+from generators.config import GENERATOR_ID, SPLITS, GeneratorConfig
 from generators.splits import assign_instance_splits
 
 
@@ -262,6 +262,15 @@ class GenerateReport:
         }
 
 
+def _check_generator_id(config: GeneratorConfig) -> None:
+    if config.generator_id != GENERATOR_ID:
+        raise CartbenchError(
+            f"expected a configuration for {GENERATOR_ID} (this cartbench's generator), got one "
+            f"for {config.generator_id!r}: this version would not rebuild the same bytes; use "
+            f"the cartbench release that has {config.generator_id!r}, or drop the "
+            f"'generator_id' entry to generate with {GENERATOR_ID}")
+
+
 def _check_out_dir(config: GeneratorConfig, out_dir: Path) -> None:
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -352,6 +361,7 @@ def generate(
     """Run (or resume) a generation; returns what was written. See the module docstring."""
     t0 = time.perf_counter()
     out = Path(out_dir)
+    _check_generator_id(config)
     _check_out_dir(config, out)
     _clean_partials(out)
     objects, skipped = resolve_objects(config, out)

@@ -151,18 +151,20 @@ class SampleMaker:
                         before = self.scene.render(cfg_before, camera, rng=rng)
                 if len(before.points) < n:
                     continue
-                sel = farthest_point_indices(
+                # Shuffled: the renderer's pixel order would tell the camera's image axes
+                # (and through them the yaw) to any method that looks at point indices.
+                sel = rng.permutation(farthest_point_indices(
                     before.points, n, rng, st.fps_height, st.fps_candidates_factor
-                )
+                ))
                 part_b = self._labels_of(before)[sel]
                 if any(int(np.sum(part_b == p.part_id)) < st.min_part_points for p in commanded):
                     continue
                 after = self.scene.render(cfg_after, camera, rng=rng)
                 if len(after.points) < n:
                     continue
-                sel_a = farthest_point_indices(
+                sel_a = rng.permutation(farthest_point_indices(
                     after.points, n, rng, st.fps_height, st.fps_candidates_factor
-                )
+                ))
                 return self._assemble(
                     rng,
                     sample_id,

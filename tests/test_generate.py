@@ -191,6 +191,26 @@ def test_interrupted_run_resumes_to_the_same_files(generated, tmp_path, monkeypa
             assert np.array_equal(a["samples/point_part"][()], b["samples/point_part"][()])
 
 
+def test_points_are_not_in_the_renderers_pixel_order(generated):
+    # Sorted FPS indices would keep the renderer's row-major pixel order, from which a method
+    # could read the camera's image axes; the stored order is a seeded shuffle.
+    out, _ = generated
+    with open_split(out / "train.h5") as f:
+        for i in range(len(f)):
+            s = f.sample(i)
+            for cloud in (s.points, s.after_points):
+                # Consecutive points of a pixel-order cloud are mostly image neighbours.
+                step = np.linalg.norm(np.diff(cloud, axis=0), axis=1)
+                spread = np.linalg.norm(cloud - cloud.mean(0), axis=1).mean()
+                assert np.median(step) > 0.5 * spread, s.sample_id
+
+
+def test_a_config_of_another_generator_version_is_refused(tmp_path):
+    with pytest.raises(CartbenchError, match="expected a configuration for cartbench-gen/2.*"
+                                             "cartbench-gen/1"):
+        generate(tiny_config(generator_id="cartbench-gen/1"), tmp_path / "o", progress=False)
+
+
 def test_rerun_with_other_config_in_same_folder_is_refused(generated):
     out, _ = generated
     with pytest.raises(CartbenchError, match="another configuration.*num_points"):

@@ -26,6 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cartbench.cli.predict_cmd",
     "cartbench.cli.train_cmd",
     "cartbench.cli.demo_cmd",
+    "cartbench.cli.reproduce_cmd",
     "cartbench.cli.leaderboard_cmd",
 )
 

@@ -1,0 +1,34 @@
+"""``cartbench reproduce``: the paper's Tables 1-3 with its baselines (cartbench/reproduce.py)."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "reproduce"
+HELP = ("rebuild Tables 1-3: generate the default and unseen presets, train Cart, State "
+        "Difference, Associated Points, ANCSH* and Ditto* with their recipes, evaluate beside "
+        "the paper (resumable)")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default="out/reproduce", help="working folder (default "
+                   "out/reproduce)")
+    p.add_argument("--preset", default="default",
+                   help="generation preset of Tables 1-2 (default: default)")
+    p.add_argument("--recipe", default="default", choices=("default", "paper", "tiny"),
+                   help="every method's training recipe: default (2-core CPU, about 30 min "
+                        "per method), paper (GPU scale, use --device cuda), tiny (smoke run)")
+    p.add_argument("--tables", default="tables12,table3",
+                   help="comma-separated: tables12 (Tables 1-2), table3 (unseen categories)")
+    p.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
+    p.add_argument("--workers", type=int, default=2, help="generation processes (default 2)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    from cartbench.reproduce import reproduce
+
+    which = [w.strip() for w in args.tables.split(",") if w.strip()]
+    reproduce(args.out, preset=args.preset, recipe=args.recipe, which=which,
+              device=args.device, workers=args.workers, progress=not args.no_progress)
+    return 0

@@ -1,0 +1,176 @@
+"""``cartbench reproduce``: the paper's Tables 1-3 rebuilt here, with its baselines trained here.
+
+Two data sets, each generated from a built-in preset into ``<out>/<set>/data``:
+
+- ``tables12`` (preset ``default``, or ``--preset``): Cart, Cart w/o TTSA, State Difference,
+  Associated Points, ANCSH* and Ditto* (Tables 1-2);
+- ``table3`` (preset ``unseen``: trained on cabinet, tested on oven and fridge): Cart, Cart w/o
+  TTSA and Ditto*, the rows of the paper's Table 3.
+
+Every learning method trains with its own recipe (``recipe``: ``default`` fits a 2-core CPU in
+at most about 30 minutes per method on the default preset; ``paper`` is the GPU scale) into
+``<out>/<set>/runs/<method>``, in the order of :data:`TRAIN_ORDER`: Cart first, because State
+Difference and Associated Points take Cart's Seg-Net (``segnet_from``), as the paper's
+baselines do. Cart w/o TTSA reads Cart's checkpoint. Each method then predicts on the public
+test file (inputs only; the after-cloud for Ditto*) and is scored against the private labels;
+the tables print with the paper's numbers beside ours and go to ``<out>/<set>/tables.txt``.
+
+Interrupted, the same command goes on where it stopped: data generation resumes by shard, a
+finished training (``final/``) is kept and an unfinished one resumes from its last checkpoint,
+and a method whose report is written is not predicted again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from cartbench.errors import CartbenchError
+
+#: Methods per data set, in the order of the paper's rows.
+TABLES12_METHODS = ("cart", "cart-no-ttsa", "state-difference", "associated-points", "ancsh",
+                    "ditto")
+TABLE3_METHODS = ("cart", "cart-no-ttsa", "ditto")
+#: Training order: a method that shares another's network comes after it.
+TRAIN_ORDER = ("cart", "state-difference", "associated-points", "ancsh", "ditto")
+#: Methods that take Cart's trained Seg-Net instead of training their own.
+SHARES_CART_SEGNET = ("state-difference", "associated-points")
+RECIPES = ("default", "paper", "tiny")
+
+
+@dataclass(frozen=True)
+class DataSet:
+    """One reproduced data set: its folder name, generation preset and methods."""
+
+    name: str
+    preset: str
+    methods: tuple[str, ...]
+
+
+def data_sets(preset: str = "default", which: Sequence[str] = ("tables12", "table3"),
+              table3_preset: str = "unseen") -> list[DataSet]:
+    known = {"tables12": DataSet("tables12", preset, TABLES12_METHODS),
+             "table3": DataSet("table3", table3_preset, TABLE3_METHODS)}
+    unknown = [w for w in which if w not in known]
+    if unknown:
+        raise CartbenchError(f"expected tables among {sorted(known)}, got {unknown}")
+    return [known[w] for w in which]
+
+
+def train_config(method: str, recipe: str, runs: Path) -> dict:
+    """The training settings of ``method`` under ``recipe`` (Cart's Seg-Net shared)."""
+    if recipe not in RECIPES:
+        raise CartbenchError(f"expected a recipe among {', '.join(RECIPES)}, got {recipe!r}")
+    cfg: dict = {"recipe": recipe}
+    if method in SHARES_CART_SEGNET:
+        cfg["segnet_from"] = str(runs / "cart")
+    return cfg
+
+
+def _owner(name: str) -> str:
+    from cartbench.predictor import get_method
+
+    return get_method(name).checkpoint_of or name
+
+
+def train_missing(files: dict[str, str], methods: Sequence[str], recipe: str, runs: Path, *,
+                  device: str = "cpu", progress: bool = True,
+                  say: Callable[[str], None] = print) -> None:
+    """Train every method (or the method whose checkpoint it reads) that has no final
+    checkpoint in ``runs``; an interrupted training resumes."""
+    from cartbench.harness import train
+
+    owners = {_owner(m) for m in methods}
+    if owners & set(SHARES_CART_SEGNET):
+        owners.add("cart")
+    for name in [m for m in TRAIN_ORDER if m in owners]:
+        run_dir = runs / name
+        if (run_dir / "final" / "meta.json").is_file():
+            say(f"      {name}: trained ({run_dir / 'final'})")
+            continue
+        resume = (run_dir / "run.json").is_file()
+        cfg = train_config(name, recipe, runs)
+        say(f"      {name}: {'resuming' if resume else 'training'} with recipe {recipe!r} "
+            f"into {run_dir}")
+        res = train(name, files["train"], files.get("val"), run_dir, config=cfg, device=device,
+                    resume=resume, progress=progress)
+        say(f"      {name}: trained in {res.seconds / 60:.1f} min")
+
+
+def _report_done(pred: Path, report: Path) -> bool:
+    from cartbench.predictions import open_predictions
+
+    if not report.is_file():
+        return False
+    try:
+        with open_predictions(pred):
+            return True
+    except CartbenchError:
+        return False
+
+
+def evaluate_methods(out: Path, files: dict[str, str], methods: Sequence[str], *,
+                     device: str = "cpu", progress: bool = True,
+                     say: Callable[[str], None] = print) -> dict[str, object]:
+    """Predict (unless already reported) and score each method; returns
+    ``{name: EvaluationResult}``."""
+    from cartbench.evaluation import build_report, evaluate, write_json
+    from cartbench.harness import predict
+
+    results: dict[str, object] = {}
+    for name in methods:
+        pred = out / "predictions" / f"{name}.h5"
+        report = out / "reports" / f"{name}.json"
+        if _report_done(pred, report):
+            say(f"      {name}: predicted and scored before ({report})")
+        else:
+            r = predict(name, files["test_public"], pred, checkpoint=out / "runs" / _owner(name),
+                        device=device, progress=progress)
+            say(f"      {name}: {r.num_samples} samples predicted in {r.seconds:.1f} s")
+        res = evaluate(pred, files["test_private"])
+        write_json(build_report(res), report)
+        results[name] = res
+    return results
+
+
+def render_tables(results: dict[str, object]) -> str:
+    """Every method's tables with the paper's rows, then the summary of Avg columns."""
+    from cartbench.demo import summary_table
+    from cartbench.evaluation import render_text
+    from cartbench.predictor import get_method, info_of
+
+    blocks = [f"=== {name} ===\n{render_text(res, paper=True)}" for name, res in results.items()]
+    infos = {name: (info_of(get_method(name)), res) for name, res in results.items()}
+    return "\n".join([*blocks, summary_table(infos)]) + "\n"
+
+
+def reproduce(out_dir: str | Path, *, preset: str = "default", recipe: str = "default",
+              which: Sequence[str] = ("tables12", "table3"), device: str = "cpu",
+              workers: int = 2, progress: bool = True,
+              say: Callable[[str], None] = print) -> dict[str, dict[str, object]]:
+    """Generate, train, predict, evaluate and print; returns ``{set: {method: result}}``."""
+    from generators.config import preset as preset_config
+    from generators.pipeline import generate
+
+    out = Path(out_dir)
+    train_config("cart", recipe, out)  # refuses an unknown recipe before any work
+    sets = data_sets(preset, which)
+    done: dict[str, dict[str, object]] = {}
+    for ds in sets:
+        root = out / ds.name
+        say(f"[{ds.name}] data: preset {ds.preset!r} in {root / 'data'}")
+        files = generate(preset_config(ds.preset), root / "data", workers=workers,
+                         progress=progress).files
+        say(f"[{ds.name}] training ({recipe!r} recipes)")
+        train_missing(files, ds.methods, recipe, root / "runs", device=device,
+                      progress=progress, say=say)
+        say(f"[{ds.name}] predicting and scoring on {Path(files['test_public']).name}")
+        results = evaluate_methods(root, files, ds.methods, device=device, progress=progress,
+                                   say=say)
+        text = render_tables(results)
+        (root / "tables.txt").write_text(text)
+        say(text)
+        say(f"[{ds.name}] tables in {root / 'tables.txt'}, reports in {root / 'reports'}")
+        done[ds.name] = results
+    return done

@@ -70,7 +70,8 @@ def main() -> int:
     part = batch["point_part"].unsqueeze(1) == batch["command_part_id"].unsqueeze(-1)
 
     def art_step():
-        out = model.artnet(batch["points"], batch["command_target_node"])
+        out = model.artnet(batch["points"], batch["command_target_node"],
+                           part if cfg.artnet.part_input else None)
         t = art_loss(out, batch["points"], part, batch["command_mask"],
                      batch["command_joint_type"], batch["command_axis"], batch["command_pivot"],
                      batch["command_motion"])["total"]

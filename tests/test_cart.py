@@ -51,6 +51,43 @@ def test_output_shapes():
     assert (out.proj_dist >= 0).all()
 
 
+def test_part_input_gives_per_command_features_that_read_the_mask():
+    torch.manual_seed(0)
+    cfg = recipe("tiny").with_overrides({"artnet.part_input": True})
+    net = ArtNet(cfg.artnet, K=3).eval()
+    pts = torch.rand(2, 300, 3) - 0.5
+    mask = torch.zeros(2, 2, 300, dtype=torch.bool)
+    mask[:, 0, :100] = True
+    mask[:, 1, 150:] = True
+    with torch.no_grad():
+        feats = net.point_features(pts, mask)
+        out = net(pts, torch.tensor([[0, 2], [1, 1]]), mask)
+    assert feats.shape == (2, 2, 300, net.backbone.out_channels)
+    assert out.motion.shape == (2, 2, 300) and out.revolute_axis.shape == (2, 2, 300, 3)
+    # Same cloud, other part: other features.
+    assert not torch.allclose(feats[:, 0], feats[:, 1])
+    with pytest.raises(ValueError, match="expected part_mask"):
+        net(pts, torch.tensor([[0, 2], [1, 1]]))
+    # Checkpoints written before the option exist without the field: they mean False.
+    legacy = recipe("tiny").to_dict()
+    del legacy["artnet"]["part_input"]
+    assert CartConfig.from_dict(legacy).artnet.part_input is False
+
+
+def test_cart_model_with_part_input_predicts(tiny_split):
+    from cartbench.data import open_split
+
+    torch.manual_seed(0)
+    cfg = recipe("tiny").with_overrides({"artnet.part_input": True})
+    model = CartModel(cfg, K=3)
+    with open_split(tiny_split["test"]) as f:
+        s = f.sample(0)
+    ans = model.predict(s.points, [(s.commands[0].point_index, 2)], ttsa=True, ttsa_steps=2)
+    a = ans.commands[0]
+    assert a.axis.shape == (3,) and abs(np.linalg.norm(a.axis) - 1) < 1e-5
+    assert np.isfinite(a.motion) and len(a.ttsa_gaps) >= 1
+
+
 def test_rodrigues_and_motion_conventions():
     r = rodrigues(torch.tensor([0.0, 0.0, 1.0]), torch.tensor(math.pi / 2))
     assert torch.allclose(r @ torch.tensor([1.0, 0, 0]), torch.tensor([0.0, 1, 0]), atol=1e-6)
@@ -117,13 +154,15 @@ def test_segnet_losses_fall_when_overfitting(batch):
     assert last["total"] < 0.6 * first["total"]
 
 
-def test_artnet_losses_fall_when_overfitting(batch):
+@pytest.mark.parametrize("part_input", [False, True])
+def test_artnet_losses_fall_when_overfitting(batch, part_input):
     torch.manual_seed(0)
-    net = ArtNet(recipe("tiny").artnet, K=3)
+    cfg = recipe("tiny").with_overrides({"artnet.part_input": part_input})
+    net = ArtNet(cfg.artnet, K=3)
     part = batch["point_part"].unsqueeze(1) == batch["command_part_id"].unsqueeze(-1)
 
     def loss():
-        out = net(batch["points"], batch["command_target_node"])
+        out = net(batch["points"], batch["command_target_node"], part if part_input else None)
         return art_loss(out, batch["points"], part, batch["command_mask"],
                         batch["command_joint_type"], batch["command_axis"],
                         batch["command_pivot"], batch["command_motion"])

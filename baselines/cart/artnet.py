@@ -12,8 +12,11 @@ per point (every point is decoded; only the commanded part's points are used, se
 
 The part-aware encoding: the K-dim one-hot of k goes through an MLP (``command_width``) and is
 broadcast to the part's points; concatenated with the PointNet++ point feature it is the fused
-feature every head reads. Each head is an MLP with one hidden layer (README.md: why not one
-linear layer). ``motion_head`` is a separate module so TTSA can adapt it alone.
+feature every head reads. With ``cfg.part_input`` (an option, README.md) PointNet++ also reads
+the commanded part's mask as a fourth input channel, one pass per command, so its features
+know which part is meant; the paper's PointNet++ sees xyz only. Each head is an MLP with one
+hidden layer (README.md: why not one linear layer). ``motion_head`` is a separate module so
+TTSA can adapt it alone.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ class ArtNet(nn.Module):
         super().__init__()
         self.cfg, self.K = cfg, int(K)
         levels = [SALevel(lv[0], float(lv[1]), int(lv[2]), tuple(lv[3])) for lv in cfg.sa_levels]
-        self.backbone = PointNet2Seg(3, levels, cfg.fp_widths)
+        self.backbone = PointNet2Seg(4 if cfg.part_input else 3, levels, cfg.fp_widths)
         self.command_mlp = nn.Sequential(nn.Linear(self.K, cfg.command_width), nn.ReLU())
         c = self.backbone.out_channels + cfg.command_width
         w = cfg.head_width
@@ -56,16 +59,28 @@ class ArtNet(nn.Module):
         self.revolute_head = _head(c, w, 7)  # axis (3), projection direction (3), distance (1)
         self.motion_head = _head(c, w, 1)
 
-    def point_features(self, points: torch.Tensor) -> torch.Tensor:
-        """PointNet++ features (B, N, C) of clouds (B, N, 3)."""
-        return self.backbone(points, points)
+    def point_features(self, points: torch.Tensor,
+                       part_mask: torch.Tensor | None = None) -> torch.Tensor:
+        """PointNet++ features of clouds (B, N, 3): (B, N, F), or with ``cfg.part_input``
+        (B, C, N, F), one pass per command over xyz plus its part mask ``part_mask`` (B, C, N)."""
+        if not self.cfg.part_input:
+            return self.backbone(points, points)
+        if part_mask is None:
+            raise ValueError("this Art-Net reads the commanded part's mask (artnet.part_input); "
+                             "expected part_mask (B, C, N), got None")
+        b, c, n = part_mask.shape
+        xyz = points.unsqueeze(1).expand(b, c, n, 3).reshape(b * c, n, 3)
+        feats = torch.cat([xyz, part_mask.reshape(b * c, n, 1).to(points.dtype)], dim=-1)
+        return self.backbone(xyz, feats).reshape(b, c, n, -1)
 
     def fuse(self, feats: torch.Tensor, target_node: torch.Tensor) -> torch.Tensor:
-        """Fused features (B, C, N, F) for commands with nodes ``target_node`` (B, C)."""
+        """Fused features (B, C, N, F) for commands with nodes ``target_node`` (B, C), from
+        point features (B, N, F) shared by the commands or (B, C, N, F) per command."""
         h = self.command_mlp(F.one_hot(target_node.long(), self.K).to(feats.dtype))
-        n = feats.shape[1]
-        f = feats.unsqueeze(1).expand(-1, h.shape[1], -1, -1)
-        return torch.cat([f, h.unsqueeze(2).expand(-1, -1, n, -1)], dim=-1)
+        if feats.dim() == 3:
+            feats = feats.unsqueeze(1).expand(-1, h.shape[1], -1, -1)
+        n = feats.shape[2]
+        return torch.cat([feats, h.unsqueeze(2).expand(-1, -1, n, -1)], dim=-1)
 
     def decode(self, fused: torch.Tensor) -> ArtOutput:
         rev = self.revolute_head(fused)
@@ -78,5 +93,6 @@ class ArtNet(nn.Module):
             self.motion_head(fused).squeeze(-1),
         )
 
-    def forward(self, points: torch.Tensor, target_node: torch.Tensor) -> ArtOutput:
-        return self.decode(self.fuse(self.point_features(points), target_node))
+    def forward(self, points: torch.Tensor, target_node: torch.Tensor,
+                part_mask: torch.Tensor | None = None) -> ArtOutput:
+        return self.decode(self.fuse(self.point_features(points, part_mask), target_node))

@@ -37,6 +37,10 @@ class ArtNetConfig:
     better overall at the CPU budget) scores axes by ``arccos(|u_hat . u|)``, flips the motion
     target with the predicted orientation, and votes per-point axes sign-consistently. A stored
     configuration without the field (older checkpoints) means ``"signed"``.
+
+    ``part_input``: PointNet++ reads the commanded part's mask as a fourth input channel (one
+    pass per command; README.md "Part mask as PointNet++ input", an option); the paper's
+    PointNet++ reads xyz only (False, the default and what older checkpoints mean).
     """
 
     sa_levels: tuple[tuple, ...] = (
@@ -48,6 +52,7 @@ class ArtNetConfig:
     command_width: int = 64
     head_width: int = 64
     axis_loss: str = "signed"
+    part_input: bool = False
 
     def __post_init__(self) -> None:
         if self.axis_loss not in AXIS_LOSSES:

@@ -116,12 +116,17 @@ class CartModel:
         clusters = self.segment(pts_np)
         pts = torch.as_tensor(pts_np, device=self.device)
         nodes = torch.tensor([[k for _, k in commands]], device=self.device)
+        part_idx = [clusters.part_of_point(pts_np, int(pi)) for pi, _ in commands]
+        mask = torch.zeros((1, len(commands), len(pts_np)), dtype=torch.bool, device=self.device)
+        for c, idx_np in enumerate(part_idx):
+            mask[0, c, torch.as_tensor(idx_np, device=self.device)] = True
         with torch.no_grad():
-            fused = self.artnet.fuse(self.artnet.point_features(pts.unsqueeze(0)), nodes)
+            feats = self.artnet.point_features(pts.unsqueeze(0), mask)
+            fused = self.artnet.fuse(feats, nodes)
             out = self.artnet.decode(fused)
         parts, answers = [], []
-        for c, (pi, k) in enumerate(commands):
-            idx_np = clusters.part_of_point(pts_np, int(pi))
+        for c, (_pi, k) in enumerate(commands):
+            idx_np = part_idx[c]
             idx = torch.as_tensor(idx_np, device=self.device)
             revolute, axis, pivot, motion, signs = vote(
                 out, c, idx, pts, self.cfg.artnet.axis_loss == "sign_agnostic")

@@ -191,7 +191,8 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, masks: dict[int, np.ndarray], 
     def step(batch: dict) -> dict[str, torch.Tensor]:
         part = _mask_batch(batch, masks).to(device)
         b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
-        out = artnet(b["points"], b["command_target_node"])
+        out = artnet(b["points"], b["command_target_node"],
+                     part if cfg.artnet.part_input else None)
         return art_loss(out, b["points"], part, b["command_mask"], b["command_joint_type"],
                         b["command_axis"], b["command_pivot"], b["command_motion"],
                         cfg.artnet.axis_loss)

@@ -284,3 +284,47 @@ def test_weights_round_trip_and_K_check(tmp_path):
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(CartbenchError, match="bad.pt"):
         load_cart(tmp_path / "bad.pt")
+
+
+def test_all_part_commands_add_every_movable_part_with_the_contracts_motion(tiny_split):
+    from baselines.cart.train import AllPartCommands
+    from cartbench.data import open_split
+
+    ds = AllPartCommands(tiny_split["train"], seed=0, max_commands=6)
+    base = CartDataset(tiny_split["train"])
+    with open_split(tiny_split["train"]) as f:
+        K = f.info.K
+        grew = 0
+        for i in range(len(ds)):
+            item, plain, s = ds[i], base[i], f.sample(int(ds.rows[i]))
+            c0 = len(plain["command_point_index"])
+            ids = item["command_part_id"].tolist()
+            assert ids[:c0] == plain["command_part_id"].tolist()  # the data's commands first
+            assert len(set(ids)) == len(ids) <= 6
+            expect = {p.part_id for p in s.labels.parts
+                      if (s.labels.point_part == p.part_id).sum() >= 16}
+            assert set(ids) == expect | set(ids[:c0])
+            grew += len(ids) > c0
+            for j in range(c0, len(ids)):
+                p = s.labels.part(ids[j])
+                k = int(item["command_target_node"][j])
+                assert s.labels.point_part[int(item["command_point_index"][j])] == p.part_id
+                assert float(item["command_motion"][j]) == pytest.approx(
+                    (k / (K - 1) - p.state) * (p.q_open - p.q_closed), abs=1e-5)
+                np.testing.assert_allclose(item["command_axis"][j].numpy(), p.axis, atol=1e-6)
+        assert grew > 0  # cabinets and storage have several parts
+    # Seeded: a fresh dataset draws the same commands.
+    again = AllPartCommands(tiny_split["train"], seed=0, max_commands=6)
+    assert torch.equal(again[0]["command_target_node"], ds.__class__(
+        tiny_split["train"], seed=0, max_commands=6)[0]["command_target_node"])
+
+
+def test_train_cart_with_all_part_commands(tiny_split):
+    from baselines.cart.train import train_cart
+
+    cfg = recipe("tiny").with_overrides({"art_commands": "all_parts", "seg_train.steps": 3,
+                                         "art_train.steps": 3})
+    model, log = train_cart(tiny_split["train"], cfg)
+    assert log["artnet"]["steps"] == 3
+    with pytest.raises(CartbenchError, match="art_commands must be"):
+        recipe("tiny").with_overrides({"art_commands": "some"})

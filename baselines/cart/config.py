@@ -98,8 +98,20 @@ class CartConfig:
     art_train: StageConfig = field(default_factory=StageConfig)
     #: Random rotation about +z applied to each training sample (degrees, full circle = 180).
     yaw_augment_deg: float = 180.0
+    #: Art-Net's training commands: ``"given"`` (the data's commands) or ``"all_parts"`` (an
+    #: option, README.md: besides those, every other movable part of the cloud as a command to
+    #: a random node, at most ``art_max_commands`` per cloud).
+    art_commands: str = "given"
+    art_max_commands: int = 6
     seed: int = 0
     recipe: str = "custom"
+
+    def __post_init__(self) -> None:
+        if self.art_commands not in ("given", "all_parts"):
+            raise ValueError(f"art_commands must be 'given' or 'all_parts', got "
+                             f"{self.art_commands!r}")
+        if int(self.art_max_commands) < 1:
+            raise ValueError(f"art_max_commands must be >= 1, got {self.art_max_commands!r}")
 
     def to_dict(self) -> dict:
         return _lists(asdict(self))

@@ -6,7 +6,9 @@ axes and pivots alike; ``yaw_augment_deg``). Adam with a cosine decay to 5 % of 
 rate; the decay follows ``max(step / steps, elapsed / max_minutes)`` so a stage stopped by its
 wall-clock cap still ends annealed. Art-Net's part masks come from the frozen Seg-Net's clusters,
 computed once before Art-Net trains (the command point's cluster; the ground-truth part where
-the command point fell in no cluster). Everything is seeded from ``cfg.seed``.
+the command point fell in no cluster). With ``cfg.art_commands == "all_parts"`` Art-Net also
+trains on every other movable part of a cloud as a command (:class:`AllPartCommands`).
+Everything is seeded from ``cfg.seed``.
 """
 
 from __future__ import annotations
@@ -147,11 +149,11 @@ def train_segnet(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str =
 
 
 @torch.no_grad()
-def segnet_part_masks(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str = "cpu",
-                      batch_size: int = 16) -> dict[int, np.ndarray]:
-    """Row -> (C, N) bool mask of each command's part from the frozen Seg-Net's clusters."""
+def segnet_cluster_labels(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str = "cpu",
+                          batch_size: int = 16) -> dict[int, np.ndarray]:
+    """Row -> (N,) int16 cluster labels (0 = static) of the frozen Seg-Net on each cloud."""
     segnet.eval()
-    masks: dict[int, np.ndarray] = {}
+    labels: dict[int, np.ndarray] = {}
     loader = DataLoader(ds, batch_size=batch_size, shuffle=False, collate_fn=collate)
     for batch in loader:
         out = segnet(batch["points"].to(device))
@@ -161,35 +163,92 @@ def segnet_part_masks(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: 
             pts = batch["points"][i].numpy().astype(np.float64)
             cl = cluster_parts(pts, prob[i], off[i], st[i], cfg.cluster.radius,
                                cfg.cluster.min_points)
-            n_cmd = int(batch["command_mask"][i].sum())
-            m = np.zeros((n_cmd, pts.shape[0]), bool)
-            for c in range(n_cmd):
-                pi = int(batch["command_point_index"][i, c])
-                if cl.labels[pi] > 0:
-                    m[c, cl.labels == cl.labels[pi]] = True
-                else:
-                    gt = batch["point_part"][i].numpy()
-                    m[c, gt == int(batch["command_part_id"][i, c])] = True
-            masks[int(row)] = m
-    return masks
+            labels[int(row)] = cl.labels.astype(np.int16)
+    return labels
 
 
-def _mask_batch(batch: dict, masks: dict[int, np.ndarray]) -> torch.Tensor:
+def command_part_masks(batch: dict, labels: dict[int, np.ndarray]) -> torch.Tensor:
+    """(B, C, N) bool: each command's part, the Seg-Net cluster holding its command point, or
+    the ground-truth part where that point fell in no cluster."""
     b, c = batch["command_mask"].shape
     n = batch["points"].shape[1]
     out = np.zeros((b, c, n), bool)
+    gt = batch["point_part"].numpy()
     for i, row in enumerate(batch["index"]):
-        m = masks[int(row)]
-        out[i, : m.shape[0]] = m
+        lab = labels[int(row)]
+        for k in np.flatnonzero(batch["command_mask"][i].numpy()):
+            pi = int(batch["command_point_index"][i, k])
+            if lab[pi] > 0:
+                out[i, k] = lab == lab[pi]
+            else:
+                out[i, k] = gt[i] == int(batch["command_part_id"][i, k])
     return torch.from_numpy(out)
 
 
-def train_artnet(artnet: ArtNet, ds: CartDataset, masks: dict[int, np.ndarray], cfg: CartConfig,
-                 device: str = "cpu", on_step: StepHook | None = None) -> StageLog:
+class AllPartCommands(CartDataset):
+    """Training clouds whose commands are the data's plus every other movable part (at most
+    ``max_commands`` in all), each to a target node drawn uniformly, with the motion the
+    contract defines, ``phi = (k / (K - 1) - s) (q_open - q_closed)``, and a command point
+    drawn from the part's points. Draws are seeded by (seed, row, how often the row was read).
+    Parts with fewer than ``min_points`` points in the cloud are left out."""
+
+    def __init__(self, path, *, seed: int, max_commands: int, min_points: int = 16) -> None:
+        super().__init__(path)
+        self.seed, self.max_commands, self.min_points = int(seed), int(max_commands), min_points
+        self._reads: dict[int, int] = {}
+
+    def __getitem__(self, i: int) -> dict:
+        item = super().__getitem__(i)
+        row = int(self.rows[i])
+        s = self._f().sample(row, with_after=False)
+        n_read = self._reads.get(row, 0)
+        self._reads[row] = n_read + 1
+        rng = np.random.default_rng([self.seed, row, n_read])
+        K = self._f().info.K
+        given = {c.part_id for c in s.commands}
+        extra = []
+        for p in s.labels.parts:
+            idx = np.flatnonzero(s.labels.point_part == p.part_id)
+            if p.part_id in given or len(idx) < self.min_points:
+                continue
+            k = int(rng.integers(K))
+            motion = (k / (K - 1) - p.state) * (p.q_open - p.q_closed)
+            extra.append((int(rng.choice(idx)), k, p, motion))
+        room = max(self.max_commands - len(s.commands), 0)
+        if len(extra) > room:
+            extra = [extra[j] for j in sorted(rng.choice(len(extra), room, replace=False))]
+        if not extra:
+            return item
+        nan3 = np.full(3, np.nan)
+        add = {
+            "command_point_index": torch.tensor([e[0] for e in extra]),
+            "command_target_node": torch.tensor([e[1] for e in extra]),
+            "command_target_state": torch.tensor([e[1] / (K - 1) for e in extra],
+                                                 dtype=torch.float32),
+            "command_part_id": torch.tensor([e[2].part_id for e in extra]),
+            "command_joint_type": torch.tensor(
+                [0 if e[2].joint_type == "revolute" else 1 for e in extra]),
+            "command_axis": torch.tensor(np.stack([e[2].axis for e in extra]),
+                                         dtype=torch.float32),
+            "command_pivot": torch.tensor(
+                np.stack([nan3 if e[2].pivot is None else e[2].pivot for e in extra]),
+                dtype=torch.float32),
+            "command_motion": torch.tensor([e[3] for e in extra], dtype=torch.float32),
+        }
+        for key, v in add.items():
+            item[key] = torch.cat([item[key], v.to(item[key].dtype)])
+        return item
+
+
+def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray],
+                 cfg: CartConfig, device: str = "cpu", on_step: StepHook | None = None
+                 ) -> StageLog:
+    """Art-Net on ``ds`` (a :class:`AllPartCommands` for ``cfg.art_commands == "all_parts"``),
+    each command's part from the frozen Seg-Net's cluster ``labels``."""
     rng = np.random.default_rng([cfg.seed, 2])
 
     def step(batch: dict) -> dict[str, torch.Tensor]:
-        part = _mask_batch(batch, masks).to(device)
+        part = command_part_masks(batch, labels).to(device)
         b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
         out = artnet(b["points"], b["command_target_node"],
                      part if cfg.artnet.part_input else None)
@@ -233,10 +292,13 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
     for p in model.segnet.parameters():
         p.requires_grad_(False)
     t0 = time.perf_counter()
-    masks = segnet_part_masks(model.segnet, ds, cfg, device)
+    labels = segnet_cluster_labels(model.segnet, ds, cfg, device)
     mask_seconds = time.perf_counter() - t0
     say(f"cart: Art-Net, {cfg.art_train.steps} steps of {cfg.art_train.batch_size}")
-    art_log = train_artnet(model.artnet, ds, masks, cfg, device, on_step)
+    art_ds = ds
+    if cfg.art_commands == "all_parts":
+        art_ds = AllPartCommands(train_path, seed=cfg.seed, max_commands=cfg.art_max_commands)
+    art_log = train_artnet(model.artnet, art_ds, labels, cfg, device, on_step)
     say(f"cart: Art-Net done in {art_log.seconds:.0f} s")
     for p in model.segnet.parameters():
         p.requires_grad_(True)

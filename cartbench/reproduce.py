@@ -58,10 +58,14 @@ def data_sets(preset: str = "default", which: Sequence[str] = ("tables12", "tabl
     return [known[w] for w in which]
 
 
-def train_config(method: str, recipe: str, runs: Path) -> dict:
-    """The training settings of ``method`` under ``recipe`` (Cart's Seg-Net shared)."""
+def check_recipe(recipe: str) -> None:
     if recipe not in RECIPES:
         raise CartbenchError(f"expected a recipe among {', '.join(RECIPES)}, got {recipe!r}")
+
+
+def train_config(method: str, recipe: str, runs: Path) -> dict:
+    """The training settings of ``method`` under ``recipe`` (Cart's Seg-Net shared)."""
+    check_recipe(recipe)
     cfg: dict = {"recipe": recipe}
     if method in SHARES_CART_SEGNET:
         cfg["segnet_from"] = str(runs / "cart")
@@ -154,7 +158,7 @@ def reproduce(out_dir: str | Path, *, preset: str = "default", recipe: str = "de
     from generators.pipeline import generate
 
     out = Path(out_dir)
-    train_config("cart", recipe, out)  # refuses an unknown recipe before any work
+    check_recipe(recipe)
     sets = data_sets(preset, which)
     done: dict[str, dict[str, object]] = {}
     for ds in sets:

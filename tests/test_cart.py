@@ -313,10 +313,10 @@ def test_all_part_commands_add_every_movable_part_with_the_contracts_motion(tiny
                     (k / (K - 1) - p.state) * (p.q_open - p.q_closed), abs=1e-5)
                 np.testing.assert_allclose(item["command_axis"][j].numpy(), p.axis, atol=1e-6)
         assert grew > 0  # cabinets and storage have several parts
-    # Seeded: a fresh dataset draws the same commands.
-    again = AllPartCommands(tiny_split["train"], seed=0, max_commands=6)
-    assert torch.equal(again[0]["command_target_node"], ds.__class__(
-        tiny_split["train"], seed=0, max_commands=6)[0]["command_target_node"])
+    # Seeded: two fresh datasets draw the same commands.
+    a, b = (AllPartCommands(tiny_split["train"], seed=0, max_commands=6)[0] for _ in range(2))
+    for key in ("command_point_index", "command_target_node", "command_motion"):
+        assert torch.equal(a[key], b[key]), key
 
 
 def test_train_cart_with_all_part_commands(tiny_split):

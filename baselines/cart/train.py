@@ -30,6 +30,7 @@ from baselines.cart.geometry import rotate_z
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
 from baselines.cart.segnet import SegNet
+from cartbench.data.sample import Command
 from cartbench.data.torch_dataset import CartDataset, collate
 from cartbench.errors import CartbenchError
 
@@ -198,7 +199,6 @@ class AllPartCommands(CartDataset):
         self._reads: dict[int, int] = {}
 
     def __getitem__(self, i: int) -> dict:
-        item = super().__getitem__(i)
         row = int(self.rows[i])
         s = self._f().sample(row, with_after=False)
         n_read = self._reads.get(row, 0)
@@ -212,32 +212,16 @@ class AllPartCommands(CartDataset):
             if p.part_id in given or len(idx) < self.min_points:
                 continue
             k = int(rng.integers(K))
-            motion = (k / (K - 1) - p.state) * (p.q_open - p.q_closed)
-            extra.append((int(rng.choice(idx)), k, p, motion))
+            pi = int(rng.choice(idx))
+            extra.append(Command(
+                point_index=pi, point=s.points[pi], target_node=k, target_state=k / (K - 1),
+                part_id=p.part_id, motion=(k / (K - 1) - p.state) * (p.q_open - p.q_closed),
+                joint_type=p.joint_type, axis=p.axis, pivot=p.pivot))
         room = max(self.max_commands - len(s.commands), 0)
         if len(extra) > room:
             extra = [extra[j] for j in sorted(rng.choice(len(extra), room, replace=False))]
-        if not extra:
-            return item
-        nan3 = np.full(3, np.nan)
-        add = {
-            "command_point_index": torch.tensor([e[0] for e in extra]),
-            "command_target_node": torch.tensor([e[1] for e in extra]),
-            "command_target_state": torch.tensor([e[1] / (K - 1) for e in extra],
-                                                 dtype=torch.float32),
-            "command_part_id": torch.tensor([e[2].part_id for e in extra]),
-            "command_joint_type": torch.tensor(
-                [0 if e[2].joint_type == "revolute" else 1 for e in extra]),
-            "command_axis": torch.tensor(np.stack([e[2].axis for e in extra]),
-                                         dtype=torch.float32),
-            "command_pivot": torch.tensor(
-                np.stack([nan3 if e[2].pivot is None else e[2].pivot for e in extra]),
-                dtype=torch.float32),
-            "command_motion": torch.tensor([e[3] for e in extra], dtype=torch.float32),
-        }
-        for key, v in add.items():
-            item[key] = torch.cat([item[key], v.to(item[key].dtype)])
-        return item
+        s.commands = [*s.commands, *extra]
+        return self.item_of(s, row)
 
 
 def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray],

@@ -11,11 +11,13 @@ HELP = ("rebuild Tables 1-3: generate the default and unseen presets, train Cart
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from cartbench.reproduce import RECIPES  # no heavy imports: the module loads them lazily
+
     p.add_argument("--out", default="out/reproduce", help="working folder (default "
                    "out/reproduce)")
     p.add_argument("--preset", default="default",
                    help="generation preset of Tables 1-2 (default: default)")
-    p.add_argument("--recipe", default="default", choices=("default", "paper", "tiny"),
+    p.add_argument("--recipe", default="default", choices=RECIPES,
                    help="every method's training recipe: default (2-core CPU, about 30 min "
                         "per method), paper (GPU scale, use --device cuda), tiny (smoke run)")
     p.add_argument("--tables", default="tables12,table3",

@@ -26,6 +26,7 @@ import torch
 from torch.utils.data import Dataset
 
 from cartbench.data.reader import SplitFile, open_split
+from cartbench.data.sample import Sample
 
 _COMMAND_FIELDS = ("point_index", "target_node", "target_state")
 _COMMAND_LABELS = ("part_id", "joint_type", "axis", "pivot", "motion")
@@ -75,7 +76,10 @@ class CartDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict:
         row = int(self.rows[i])
-        s = self._f().sample(row, with_after=self.with_after)
+        return self.item_of(self._f().sample(row, with_after=self.with_after), row)
+
+    def item_of(self, s: Sample, row: int) -> dict:
+        """The tensors of sample ``s`` (row ``row`` of the file), as ``__getitem__`` gives."""
         item: dict = {
             "index": row,
             "sample_id": s.sample_id,

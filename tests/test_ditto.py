@@ -39,6 +39,10 @@ def test_pair_fusion_reads_the_motion_from_the_after_cloud():
     rng = np.random.default_rng(0)
     net = DittoNet(cart_recipe("tiny").artnet, attention_points=64)
     opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    # Decayed, so the result does not hang on the last noisy steps (across 5 seeds the error
+    # with the pair was 0.018-0.032 against a baseline of 0.080; with a constant rate,
+    # 0.025-0.048).
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, 150, eta_min=3e-4)
     net.train()
     for _ in range(150):
         before, after, mask, m = _toy_pairs(rng, 8)
@@ -47,6 +51,7 @@ def test_pair_fusion_reads_the_motion_from_the_after_cloud():
         opt.zero_grad()
         loss.backward()
         opt.step()
+        sched.step()
     net.eval()
     before, after, mask, m = _toy_pairs(np.random.default_rng(1), 32)
     with torch.no_grad():

@@ -13,6 +13,8 @@ from cartbench.errors import CartbenchError
 
 #: Art-Net axis-loss variants (see :class:`ArtNetConfig`).
 AXIS_LOSSES = ("signed", "sign_agnostic")
+#: How the two training stages are scheduled (see :class:`CartConfig`).
+STAGE_SCHEDULES = ("sequential", "concurrent")
 #: What a stored configuration that predates ``artnet.axis_loss`` was trained with.
 LEGACY_AXIS_LOSS = "signed"
 
@@ -103,6 +105,14 @@ class CartConfig:
     #: a random node, at most ``art_max_commands`` per cloud).
     art_commands: str = "given"
     art_max_commands: int = 6
+    #: Seg-Net articulation augmentation: the probability that each movable part of a training
+    #: cloud is moved rigidly to a random state (``articulate.py``; 0 = the file's clouds only).
+    seg_articulation_prob: float = 0.0
+    #: ``"sequential"``: Seg-Net, then Art-Net on the frozen Seg-Net's clusters (the paper's
+    #: order). ``"concurrent"``: both stages at once in two processes (``concurrent.py``), each
+    #: with half the torch threads, Art-Net on the ground-truth part masks (Seg-Net is not
+    #: trained yet when it starts).
+    stage_schedule: str = "sequential"
     seed: int = 0
     recipe: str = "custom"
 
@@ -112,6 +122,12 @@ class CartConfig:
                              f"{self.art_commands!r}")
         if int(self.art_max_commands) < 1:
             raise ValueError(f"art_max_commands must be >= 1, got {self.art_max_commands!r}")
+        if self.stage_schedule not in STAGE_SCHEDULES:
+            raise ValueError(f"stage_schedule must be one of {', '.join(STAGE_SCHEDULES)}, "
+                             f"got {self.stage_schedule!r}")
+        if not 0.0 <= float(self.seg_articulation_prob) <= 1.0:
+            raise ValueError(f"seg_articulation_prob must be in [0, 1], got "
+                             f"{self.seg_articulation_prob!r}")
 
     def to_dict(self) -> dict:
         return _lists(asdict(self))
@@ -180,12 +196,14 @@ _NESTED = {
 
 
 def _default() -> CartConfig:
-    # Sized for a 2-core CPU: at most 12 min of Seg-Net and 15 min of Art-Net on the default
-    # preset (2700 training clouds of 2048 points), plus ~1-2 min clustering the training set
-    # between them; the caps keep a slower or busier machine within 30 min.
+    # Sized for a 2-core CPU and the default preset (2700 training clouds of 2048 points): the
+    # two stages run at once, one core each (stage_schedule "concurrent"), Seg-Net about 23 min
+    # and Art-Net about 25 min on an idle machine; the 27-minute caps keep a slower or busier
+    # machine within 30 min (a cap that bites is recorded in the training log).
     return CartConfig(
-        seg_train=StageConfig(steps=1800, batch_size=8, lr=2e-3, max_minutes=12.0),
-        art_train=StageConfig(steps=3000, batch_size=8, lr=1e-3, max_minutes=15.0),
+        seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=27.0),
+        art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
+        stage_schedule="concurrent",
         recipe="default",
     )
 

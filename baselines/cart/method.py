@@ -13,8 +13,9 @@ the ``ttsa`` setting. Settings (``--set KEY=VALUE``):
   recipe's values.
 
 ``--epochs E`` sets both stages to ``E`` passes over the training file (their wall-clock caps
-stay). Training saves a checkpoint after Seg-Net, so ``--resume`` after an interruption in
-Art-Net skips Seg-Net.
+stay). Training saves a checkpoint once Seg-Net is trained, so ``--resume`` after a later
+interruption skips Seg-Net and trains Art-Net in this process (the default recipe trains the
+two at once, README.md "The two stages run at once").
 """
 
 from __future__ import annotations

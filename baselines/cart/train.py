@@ -23,8 +23,10 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from baselines.cart.articulate import ArticulatedClouds
 from baselines.cart.artnet import ArtNet
 from baselines.cart.clustering import cluster_parts
+from baselines.cart.concurrent import train_stages_concurrently
 from baselines.cart.config import CartConfig, StageConfig
 from baselines.cart.geometry import rotate_z
 from baselines.cart.infer import CartModel
@@ -168,18 +170,19 @@ def segnet_cluster_labels(segnet: SegNet, ds: CartDataset, cfg: CartConfig, devi
     return labels
 
 
-def command_part_masks(batch: dict, labels: dict[int, np.ndarray]) -> torch.Tensor:
+def command_part_masks(batch: dict, labels: dict[int, np.ndarray] | None) -> torch.Tensor:
     """(B, C, N) bool: each command's part, the Seg-Net cluster holding its command point, or
-    the ground-truth part where that point fell in no cluster."""
+    the ground-truth part where that point fell in no cluster (always, when ``labels`` is
+    None)."""
     b, c = batch["command_mask"].shape
     n = batch["points"].shape[1]
     out = np.zeros((b, c, n), bool)
     gt = batch["point_part"].numpy()
     for i, row in enumerate(batch["index"]):
-        lab = labels[int(row)]
+        lab = None if labels is None else labels[int(row)]
         for k in np.flatnonzero(batch["command_mask"][i].numpy()):
             pi = int(batch["command_point_index"][i, k])
-            if lab[pi] > 0:
+            if lab is not None and lab[pi] > 0:
                 out[i, k] = lab == lab[pi]
             else:
                 out[i, k] = gt[i] == int(batch["command_part_id"][i, k])
@@ -224,12 +227,14 @@ class AllPartCommands(CartDataset):
         return self.item_of(s, row)
 
 
-def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray],
+def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] | None,
                  cfg: CartConfig, device: str = "cpu", on_step: StepHook | None = None
                  ) -> StageLog:
     """Art-Net on ``ds`` (a :class:`AllPartCommands` for ``cfg.art_commands == "all_parts"``),
-    each command's part from the frozen Seg-Net's cluster ``labels``."""
+    each command's part from the frozen Seg-Net's cluster ``labels`` (None: the ground-truth
+    parts)."""
     rng = np.random.default_rng([cfg.seed, 2])
+    torch.manual_seed(cfg.seed + 1)  # the same run in this process or in a concurrent one
 
     def step(batch: dict) -> dict[str, torch.Tensor]:
         part = command_part_masks(batch, labels).to(device)
@@ -243,6 +248,20 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray],
     return _stage_loop("artnet", cfg.art_train, artnet, ds, cfg.seed + 1, step, on_step)
 
 
+def seg_dataset(train_path: str | os.PathLike, cfg: CartConfig) -> CartDataset:
+    """Seg-Net's training clouds: the file's, or :class:`ArticulatedClouds` of it."""
+    if cfg.seg_articulation_prob > 0:
+        return ArticulatedClouds(train_path, prob=cfg.seg_articulation_prob, seed=cfg.seed)
+    return CartDataset(train_path)
+
+
+def art_dataset(train_path: str | os.PathLike, cfg: CartConfig) -> CartDataset:
+    """Art-Net's training clouds: the file's commands, or :class:`AllPartCommands`."""
+    if cfg.art_commands == "all_parts":
+        return AllPartCommands(train_path, seed=cfg.seed, max_commands=cfg.art_max_commands)
+    return CartDataset(train_path)
+
+
 def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = "cpu",
                on_step: StepHook | None = None, log: Callable[[str], None] | None = None,
                model: CartModel | None = None,
@@ -250,9 +269,11 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
                ) -> tuple[CartModel, dict]:
     """Train both networks on ``train_path``; returns the model and a JSON-able training log.
 
-    ``model``: a model whose Seg-Net is already trained (a resumed run); Seg-Net training is
-    then skipped. ``after_segnet(model, seg_log)`` is called once Seg-Net is trained (the
-    predictor checkpoints there).
+    ``cfg.stage_schedule``: ``"sequential"`` trains Seg-Net, then Art-Net on its clusters;
+    ``"concurrent"`` trains both at once (:mod:`baselines.cart.concurrent`), Art-Net on the
+    ground-truth parts. ``model``: a model whose Seg-Net is already trained (a resumed run);
+    Seg-Net training is then skipped and Art-Net trains here. ``after_segnet(model, seg_log)``
+    is called once Seg-Net is trained (the predictor checkpoints there).
     """
     torch.manual_seed(cfg.seed)
     ds = CartDataset(train_path)
@@ -262,31 +283,49 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
     if model is not None and model.K != ds.info.K:
         raise CartbenchError(f"{train_path}: K = {ds.info.K}, but the resumed Cart model has "
                              f"K = {model.K}")
+    concurrent = cfg.stage_schedule == "concurrent"
+    resumed = model is not None
     if model is None:
         model = CartModel(cfg, ds.info.K, device=device)
+
+    def segnet_stage(hook: StepHook | None) -> dict:
         say(f"cart: Seg-Net, {cfg.seg_train.steps} steps of {cfg.seg_train.batch_size}")
-        seg = train_segnet(model.segnet, ds, cfg, device, on_step).to_dict()
-        say(f"cart: Seg-Net done in {seg['seconds']:.0f} s; clustering the training set")
+        seg_log = train_segnet(model.segnet, seg_dataset(train_path, cfg), cfg, device,
+                               hook).to_dict()
+        say(f"cart: Seg-Net done in {seg_log['seconds']:.0f} s")
         if after_segnet is not None:
-            after_segnet(model, seg)
+            after_segnet(model, seg_log)
+        return seg_log
+
+    mask_seconds = 0.0
+    if concurrent and not resumed:
+        say(f"cart: Art-Net, {cfg.art_train.steps} steps of {cfg.art_train.batch_size}, in a "
+            f"second process on ground-truth parts")
+        seg, art = train_stages_concurrently(model.artnet, model.K, train_path, cfg, device,
+                                             segnet_stage, on_step)
+        say(f"cart: Art-Net done in {art['seconds']:.0f} s")
     else:
-        seg = {"stage": "segnet", "resumed": True}
-        say("cart: Seg-Net already trained (resumed run); clustering the training set")
-    model.segnet.eval()
-    for p in model.segnet.parameters():
-        p.requires_grad_(False)
-    t0 = time.perf_counter()
-    labels = segnet_cluster_labels(model.segnet, ds, cfg, device)
-    mask_seconds = time.perf_counter() - t0
-    say(f"cart: Art-Net, {cfg.art_train.steps} steps of {cfg.art_train.batch_size}")
-    art_ds = ds
-    if cfg.art_commands == "all_parts":
-        art_ds = AllPartCommands(train_path, seed=cfg.seed, max_commands=cfg.art_max_commands)
-    art_log = train_artnet(model.artnet, art_ds, labels, cfg, device, on_step)
-    say(f"cart: Art-Net done in {art_log.seconds:.0f} s")
+        if resumed:
+            seg = {"stage": "segnet", "resumed": True}
+            say("cart: Seg-Net already trained (resumed run)")
+        else:
+            seg = segnet_stage(on_step)
+        model.segnet.eval()
+        for p in model.segnet.parameters():
+            p.requires_grad_(False)
+        labels = None
+        if not concurrent:
+            say("cart: clustering the training set")
+            t0 = time.perf_counter()
+            labels = segnet_cluster_labels(model.segnet, ds, cfg, device)
+            mask_seconds = time.perf_counter() - t0
+        say(f"cart: Art-Net, {cfg.art_train.steps} steps of {cfg.art_train.batch_size}")
+        art = train_artnet(model.artnet, art_dataset(train_path, cfg), labels, cfg, device,
+                           on_step).to_dict()
+        say(f"cart: Art-Net done in {art['seconds']:.0f} s")
     for p in model.segnet.parameters():
         p.requires_grad_(True)
     model.eval()
-    return model, {"segnet": seg, "artnet": art_log.to_dict(),
+    return model, {"segnet": seg, "artnet": art, "stage_schedule": cfg.stage_schedule,
                    "mask_seconds": round(mask_seconds, 3), "train_samples": len(ds),
                    "torch_threads": torch.get_num_threads()}

@@ -4,9 +4,12 @@
   2048 -> 512 points, far faster than a torch loop on CPU) and always starts from point 0, so it
   is deterministic. (fpsample's bucket variants are faster still but do not honour ``start_idx``
   and differ from vanilla FPS, so they are not used.)
-- Ball query is ``torch.cdist`` + ``topk``: the ``nsample`` nearest points within ``radius``;
-  slots beyond the points found repeat the nearest one (the centroid itself when it is a cloud
-  point), the reference CUDA kernel's padding rule up to the order of the found points.
+- Ball query takes the ``nsample`` nearest points within ``radius``; slots beyond the points
+  found repeat the nearest one (the centroid itself when it is a cloud point), the reference
+  CUDA kernel's padding rule up to the order of the found points.
+- Nearest neighbours (:func:`knn`): on CPU a SciPy k-d tree per cloud (exact, in float64,
+  about 3x faster than ``torch.cdist`` + ``topk`` at N = 2048, ``benchmarks/bench_knn.py``); on
+  other devices ``cdist`` + ``topk``.
 - Feature propagation interpolates with inverse squared distance weights of the 3 nearest points.
 
 Shapes are batch-first: ``xyz`` (B, N, 3), features (B, N, C). Units are the caller's (D here).
@@ -20,6 +23,7 @@ from dataclasses import dataclass
 import fpsample
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 from torch import nn
 
 
@@ -43,6 +47,22 @@ def gather_points(values: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     return out.reshape(*idx.shape, values.shape[-1])
 
 
+def knn(query: torch.Tensor, points: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Distances (B, S, k) and indices (B, S, k) of the ``k`` points of ``points`` (B, N, 3)
+    nearest to each of ``query`` (B, S, 3), nearest first (not differentiable)."""
+    if query.device.type != "cpu":
+        return torch.topk(torch.cdist(query.detach(), points.detach()), k, dim=-1,
+                          largest=False)
+    q = query.detach().numpy().astype(np.float64)
+    p = points.detach().numpy().astype(np.float64)
+    dist = np.empty((q.shape[0], q.shape[1], k), np.float64)
+    idx = np.empty((q.shape[0], q.shape[1], k), np.int64)
+    for i in range(q.shape[0]):
+        d, j = cKDTree(p[i]).query(q[i], k)
+        dist[i], idx[i] = d.reshape(-1, k), j.reshape(-1, k)
+    return torch.from_numpy(dist).to(query.dtype), torch.from_numpy(idx)
+
+
 def ball_query(radius: float, nsample: int, xyz: torch.Tensor,
                centres: torch.Tensor) -> torch.Tensor:
     """(B, S, nsample) indices into ``xyz`` (B, N, 3) of neighbours of ``centres`` (B, S, 3).
@@ -51,8 +71,7 @@ def ball_query(radius: float, nsample: int, xyz: torch.Tensor,
     repeat the nearest point (which may lie outside ``radius`` only if no point is within it).
     """
     k = min(nsample, xyz.shape[1])
-    d = torch.cdist(centres.detach(), xyz.detach())
-    dist, idx = torch.topk(d, k, dim=-1, largest=False)
+    dist, idx = knn(centres, xyz, k)
     idx = torch.where(dist <= radius, idx, idx[..., :1].expand_as(idx))
     if k < nsample:
         idx = torch.cat([idx, idx[..., :1].expand(*idx.shape[:-1], nsample - k)], dim=-1)
@@ -63,7 +82,7 @@ def three_nn_interpolate(xyz_to: torch.Tensor, xyz_from: torch.Tensor,
                          feats_from: torch.Tensor) -> torch.Tensor:
     """Features at ``xyz_to`` (B, N, 3) from ``feats_from`` (B, S, C) at ``xyz_from`` (B, S, 3)."""
     k = min(3, xyz_from.shape[1])
-    d, idx = torch.topk(torch.cdist(xyz_to.detach(), xyz_from.detach()), k, dim=-1, largest=False)
+    d, idx = knn(xyz_to, xyz_from, k)
     w = 1.0 / (d * d + 1e-8)
     w = w / w.sum(dim=-1, keepdim=True)
     return (gather_points(feats_from, idx) * w.unsqueeze(-1)).sum(dim=2)

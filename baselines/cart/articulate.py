@@ -1,0 +1,73 @@
+"""Articulation augmentation for Seg-Net: training clouds with parts moved rigidly to new states.
+
+TTSA (Eq. 6) feeds Seg-Net clouds whose commanded part was moved rigidly by a predicted motion:
+the observed points of the part turn or slide, nothing is re-rendered. Seg-Net trained only on
+rendered clouds reads such clouds poorly (README.md, "Articulation augmentation"), so TTSA's
+objective has its minimum away from the true motion. :class:`ArticulatedClouds` shows Seg-Net
+exactly that kind of cloud: each movable part of a training cloud is, with probability ``prob``,
+moved rigidly from its state ``s`` to a state ``s'`` drawn uniformly in [0, 1] by the contract's
+motion ``phi = (s' - s) (q_open - q_closed)`` (sample frame, D, rad); its points' state label
+becomes ``s'`` and their offsets to the part centroid turn with the part. Command labels of a
+moved part are recomputed from ``s'``. Draws are seeded by (seed, row, how often the row was
+read), so a run is reproducible.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from cartbench.data.sample import PartLabel, Sample
+from cartbench.data.torch_dataset import CartDataset
+
+
+def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Right-hand rotation (3, 3) by ``angle`` rad about the unit ``axis``."""
+    x, y, z = np.asarray(axis, np.float64)
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+
+
+def repose_part(sample: Sample, part: PartLabel, new_state: float) -> None:
+    """Move ``part``'s points of ``sample`` rigidly to ``new_state``, in place (labels too)."""
+    lab = sample.labels
+    phi = (new_state - part.state) * (part.q_open - part.q_closed)
+    idx = np.flatnonzero(lab.point_part == part.part_id)
+    pts = sample.points.astype(np.float64)
+    if part.joint_type == "revolute":
+        r = rotation_matrix(part.axis, phi)
+        pts[idx] = (pts[idx] - part.pivot) @ r.T + part.pivot
+        lab.point_offset = lab.point_offset.copy()
+        lab.point_offset[idx] = (lab.point_offset[idx].astype(np.float64) @ r.T).astype(np.float32)
+    else:
+        pts[idx] = pts[idx] + phi * np.asarray(part.axis, np.float64)
+    sample.points = pts.astype(np.float32)
+    lab.point_state = lab.point_state.copy()
+    lab.point_state[idx] = new_state
+    for c in sample.commands:
+        if c.part_id == part.part_id:
+            c.motion = (c.target_state - new_state) * (part.q_open - part.q_closed)
+    part.state = float(new_state)
+
+
+class ArticulatedClouds(CartDataset):
+    """Training clouds whose movable parts are each moved to a random state with probability
+    ``prob`` (module docstring); ``prob = 0`` gives the file's clouds unchanged."""
+
+    def __init__(self, path: str | os.PathLike, *, prob: float, seed: int) -> None:
+        super().__init__(path)
+        self.prob, self.seed = float(prob), int(seed)
+        self._reads: dict[int, int] = {}
+
+    def __getitem__(self, i: int) -> dict:
+        row = int(self.rows[i])
+        s = self._f().sample(row, with_after=False)
+        n_read = self._reads.get(row, 0)
+        self._reads[row] = n_read + 1
+        rng = np.random.default_rng([self.seed, row, n_read])
+        for part in s.labels.parts:
+            draw, new_state = rng.random(), float(rng.random())
+            if draw < self.prob:
+                repose_part(s, part, new_state)
+        return self.item_of(s, row)

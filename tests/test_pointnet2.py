@@ -10,6 +10,7 @@ from baselines.common.pointnet2 import (
     SALevel,
     ball_query,
     farthest_point_sample,
+    knn,
     three_nn_interpolate,
 )
 
@@ -22,6 +23,20 @@ def _naive_fps(p: np.ndarray, m: int) -> list[int]:
         chosen.append(i)
         d = np.minimum(d, np.linalg.norm(p - p[i], axis=1))
     return chosen
+
+
+def test_knn_is_the_exact_nearest_points_in_order():
+    g = torch.Generator().manual_seed(3)
+    pts = torch.rand(3, 300, 3, generator=g)
+    query = torch.rand(3, 40, 3, generator=g)
+    dist, idx = knn(query, pts, 5)
+    exact = torch.cdist(query.double(), pts.double(), compute_mode="donot_use_mm_for_euclid_dist")
+    want_d, want_i = torch.topk(exact, 5, dim=-1, largest=False)
+    assert dist.dtype == query.dtype and idx.dtype == torch.int64
+    assert torch.equal(idx, want_i)
+    assert torch.allclose(dist.double(), want_d, atol=1e-6)
+    one_d, one_i = knn(query, pts, 1)
+    assert one_i.shape == (3, 40, 1) and torch.equal(one_i[..., 0], want_i[..., 0])
 
 
 def test_fps_equals_brute_force_farthest_point_order():

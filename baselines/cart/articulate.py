@@ -51,21 +51,34 @@ def repose_part(sample: Sample, part: PartLabel, new_state: float) -> None:
     part.state = float(new_state)
 
 
-class ArticulatedClouds(CartDataset):
-    """Training clouds whose movable parts are each moved to a random state with probability
-    ``prob`` (module docstring); ``prob = 0`` gives the file's clouds unchanged."""
+class SeededReads(CartDataset):
+    """A training dataset that draws something new at every read of a row: ``read(i)`` gives
+    the row, its sample (no after-cloud) and a generator seeded by (seed, row, how often the row
+    was read), so a run is reproducible and each pass differs."""
 
-    def __init__(self, path: str | os.PathLike, *, prob: float, seed: int) -> None:
+    def __init__(self, path: str | os.PathLike, *, seed: int) -> None:
         super().__init__(path)
-        self.prob, self.seed = float(prob), int(seed)
+        self.seed = int(seed)
         self._reads: dict[int, int] = {}
 
-    def __getitem__(self, i: int) -> dict:
+    def read(self, i: int) -> tuple[int, Sample, np.random.Generator]:
         row = int(self.rows[i])
         s = self._f().sample(row, with_after=False)
         n_read = self._reads.get(row, 0)
         self._reads[row] = n_read + 1
-        rng = np.random.default_rng([self.seed, row, n_read])
+        return row, s, np.random.default_rng([self.seed, row, n_read])
+
+
+class ArticulatedClouds(SeededReads):
+    """Training clouds whose movable parts are each moved to a random state with probability
+    ``prob`` (module docstring); ``prob = 0`` gives the file's clouds unchanged."""
+
+    def __init__(self, path: str | os.PathLike, *, prob: float, seed: int) -> None:
+        super().__init__(path, seed=seed)
+        self.prob = float(prob)
+
+    def __getitem__(self, i: int) -> dict:
+        row, s, rng = self.read(i)
         for part in s.labels.parts:
             draw, new_state = rng.random(), float(rng.random())
             if draw < self.prob:

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from baselines.cart.articulate import ArticulatedClouds
+from baselines.cart.articulate import ArticulatedClouds, SeededReads
 from baselines.cart.artnet import ArtNet
 from baselines.cart.clustering import cluster_parts
 from baselines.cart.concurrent import train_stages_concurrently
@@ -189,7 +189,7 @@ def command_part_masks(batch: dict, labels: dict[int, np.ndarray] | None) -> tor
     return torch.from_numpy(out)
 
 
-class AllPartCommands(CartDataset):
+class AllPartCommands(SeededReads):
     """Training clouds whose commands are the data's plus every other movable part (at most
     ``max_commands`` in all), each to a target node drawn uniformly, with the motion the
     contract defines, ``phi = (k / (K - 1) - s) (q_open - q_closed)``, and a command point
@@ -197,16 +197,11 @@ class AllPartCommands(CartDataset):
     Parts with fewer than ``min_points`` points in the cloud are left out."""
 
     def __init__(self, path, *, seed: int, max_commands: int, min_points: int = 16) -> None:
-        super().__init__(path)
-        self.seed, self.max_commands, self.min_points = int(seed), int(max_commands), min_points
-        self._reads: dict[int, int] = {}
+        super().__init__(path, seed=seed)
+        self.max_commands, self.min_points = int(max_commands), min_points
 
     def __getitem__(self, i: int) -> dict:
-        row = int(self.rows[i])
-        s = self._f().sample(row, with_after=False)
-        n_read = self._reads.get(row, 0)
-        self._reads[row] = n_read + 1
-        rng = np.random.default_rng([self.seed, row, n_read])
+        row, s, rng = self.read(i)
         K = self._f().info.K
         given = {c.part_id for c in s.commands}
         extra = []

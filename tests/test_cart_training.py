@@ -140,3 +140,80 @@ def test_concurrent_failures_reach_the_parent():
         _Relay(Messages([]), Dead(), None).wait()
     with pytest.raises(CartbenchError, match="stage_schedule must be one of"):
         recipe("tiny").with_overrides({"stage_schedule": "parallel"})
+
+
+_ORPHAN_SCRIPT = """
+import sys
+from baselines.cart.config import recipe
+from baselines.cart.train import train_cart
+
+def note(stage, step, values):
+    if stage == "artnet":
+        open(sys.argv[2], "a").write(f"{step}\\n")
+
+if __name__ == "__main__":
+    cfg = recipe("tiny").with_overrides({"stage_schedule": "concurrent",
+                                         "seg_train.steps": 100000, "art_train.steps": 100000})
+    train_cart(sys.argv[1], cfg, on_step=note)
+"""
+
+
+def _children(pid: int) -> list[int]:
+    from pathlib import Path
+
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            cmd = (stat.parent / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and b"spawn_main" in cmd:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` exists and has not exited (a zombie waits only to be reaped)."""
+    from pathlib import Path
+
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+@pytest.mark.skipif(not __import__("os").path.isdir("/proc"), reason="needs /proc (Linux)")
+def test_concurrent_child_stops_when_its_parent_is_killed(tiny_split, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script, steps = tmp_path / "orphan.py", tmp_path / "steps.txt"
+    script.write_text(_ORPHAN_SCRIPT)
+    env = {**os.environ, "PYTHONPATH": os.getcwd(), "OMP_NUM_THREADS": "1"}
+    parent = subprocess.Popen([sys.executable, str(script), str(tiny_split["train"]),
+                               str(steps)], env=env)
+    children: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while not (steps.exists() and steps.read_text().count("\n") >= 2):
+            assert parent.poll() is None, "the training script ended early"
+            assert time.monotonic() < deadline, "Art-Net never reported a step"
+            time.sleep(0.2)
+        children = _children(parent.pid)
+        assert len(children) == 1
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+        deadline = time.monotonic() + 60
+        while _running(children[0]) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not _running(children[0]), "the Art-Net process trained on, orphaned"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+        for pid in children:
+            if _running(pid):
+                os.kill(pid, signal.SIGKILL)

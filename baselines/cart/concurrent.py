@@ -11,8 +11,9 @@ How the child talks to the parent:
 - its weights come back through a file in a temporary folder, written atomically.
 
 A failure in the child stops the run with its traceback. An interrupted parent terminates the
-child. As with any ``spawn`` start method, a script that calls this must guard its entry point
-with ``if __name__ == "__main__":``.
+child; a parent killed outright (SIGTERM, SIGKILL) leaves the child to notice at its next step
+that it was orphaned, and it stops there. As with any ``spawn`` start method, a script that
+calls this must guard its entry point with ``if __name__ == "__main__":``.
 """
 
 from __future__ import annotations
@@ -34,21 +35,34 @@ from cartbench.errors import CartbenchError
 StepHook = Callable[[str, int, dict[str, float]], None]
 
 
+class _ParentGone(Exception):
+    """The training process that started this one has exited."""
+
+
 def _artnet_worker(train_path: str, cfg_dict: dict, K: int, device: str, threads: int,
                    init_state: dict, weights_path: str, out: mp.Queue) -> None:
     from baselines.cart.train import art_dataset, train_artnet
+
+    parent = os.getppid()
+
+    def report(_stage: str, step: int, values: dict[str, float]) -> None:
+        if os.getppid() != parent:  # killed parent: stop instead of training on as an orphan
+            out.cancel_join_thread()  # nobody reads the queue any more; do not wait on it
+            raise _ParentGone
+        out.put(("step", step, values))
 
     try:
         torch.set_num_threads(threads)
         cfg = CartConfig.from_dict(cfg_dict)
         artnet = ArtNet(cfg.artnet, K).to(device)
         artnet.load_state_dict(init_state)
-        log = train_artnet(artnet, art_dataset(train_path, cfg), None, cfg, device,
-                           lambda _stage, step, values: out.put(("step", step, values)))
+        log = train_artnet(artnet, art_dataset(train_path, cfg), None, cfg, device, report)
         tmp = weights_path + ".partial"
         torch.save({k: v.cpu() for k, v in artnet.state_dict().items()}, tmp)
         os.replace(tmp, weights_path)
         out.put(("done", log.to_dict()))
+    except _ParentGone:
+        return
     except BaseException as exc:  # noqa: BLE001 - every failure must reach the parent
         out.put(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
 

@@ -30,6 +30,7 @@ import torch
 from baselines.cart.checkpoint import load_cart
 from baselines.cart.geometry import move_points
 from cartbench.data import open_split
+from cartbench.errors import CartbenchError
 
 
 def _states(model, points: np.ndarray) -> np.ndarray:
@@ -82,7 +83,10 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=150)
     args = ap.parse_args()
     torch.set_num_threads(1)
-    rows = probe(args.weights, args.data, args.samples)
+    try:
+        rows = probe(args.weights, args.data, args.samples)
+    except CartbenchError as exc:
+        raise SystemExit(f"error: {exc}") from None
     print(f"{len(rows)} commands; mean |state gap| (normalised state):")
     print(f"  all                    {_gaps(rows)}")
     groups = defaultdict(list)

@@ -239,7 +239,7 @@ class SampleMaker:
                     target_node=k,
                     target_state=target_state,
                     part_id=p.part_id,
-                    motion=(target_state - lab.state) * (lab.q_open - lab.q_closed),
+                    motion=lab.motion_to(target_state),
                     joint_type=lab.joint_type,
                     axis=lab.axis,
                     pivot=lab.pivot,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from baselines.cart.articulate import ArticulatedClouds, repose_part, rotation_matrix
+from baselines.cart.articulate import ArticulatedClouds, repose_part
 from baselines.cart.concurrent import _Relay
 from baselines.cart.config import recipe
 from baselines.cart.geometry import move_points
@@ -20,12 +20,6 @@ from cartbench.errors import CartbenchError
 def _commanded_samples(path):
     with open_split(path) as f:
         return [f.sample(i) for i in range(len(f))]
-
-
-def test_rotation_matrix_is_right_handed():
-    r = rotation_matrix(np.array([0.0, 0.0, 1.0]), np.pi / 2)
-    np.testing.assert_allclose(r @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-12)
-    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
 
 
 def _moved(points, joint_type, axis, pivot, motion):

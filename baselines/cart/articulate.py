@@ -20,35 +20,28 @@ import numpy as np
 
 from cartbench.data.sample import PartLabel, Sample
 from cartbench.data.torch_dataset import CartDataset
-
-
-def rotation_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Right-hand rotation (3, 3) by ``angle`` rad about the unit ``axis``."""
-    x, y, z = np.asarray(axis, np.float64)
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+from cartbench.metrics.manipulation import rigid_transforms
 
 
 def repose_part(sample: Sample, part: PartLabel, new_state: float) -> None:
     """Move ``part``'s points of ``sample`` rigidly to ``new_state``, in place (labels too)."""
     lab = sample.labels
-    phi = (new_state - part.state) * (part.q_open - part.q_closed)
+    revolute = part.joint_type == "revolute"
+    pivot = part.pivot if revolute else np.full(3, np.nan)
+    r, t = rigid_transforms(np.array([revolute]), np.asarray(part.axis)[None],
+                            np.asarray(pivot)[None], np.array([part.motion_to(new_state)]))
     idx = np.flatnonzero(lab.point_part == part.part_id)
     pts = sample.points.astype(np.float64)
-    if part.joint_type == "revolute":
-        r = rotation_matrix(part.axis, phi)
-        pts[idx] = (pts[idx] - part.pivot) @ r.T + part.pivot
-        lab.point_offset = lab.point_offset.copy()
-        lab.point_offset[idx] = (lab.point_offset[idx].astype(np.float64) @ r.T).astype(np.float32)
-    else:
-        pts[idx] = pts[idx] + phi * np.asarray(part.axis, np.float64)
+    pts[idx] = pts[idx] @ r[0].T + t[0]
     sample.points = pts.astype(np.float32)
+    lab.point_offset = lab.point_offset.copy()  # offsets turn with the part (R = I if sliding)
+    lab.point_offset[idx] = (lab.point_offset[idx].astype(np.float64) @ r[0].T).astype(np.float32)
     lab.point_state = lab.point_state.copy()
     lab.point_state[idx] = new_state
+    part.state = float(new_state)
     for c in sample.commands:
         if c.part_id == part.part_id:
-            c.motion = (c.target_state - new_state) * (part.q_open - part.q_closed)
-    part.state = float(new_state)
+            c.motion = part.motion_to(c.target_state)
 
 
 class SeededReads(CartDataset):

@@ -32,6 +32,7 @@ from baselines.cart.artnet import ArtNet
 from baselines.cart.config import CartConfig
 from cartbench.errors import CartbenchError
 
+#: ``on_step(stage, step, losses)`` gets "segnet" or "artnet", the step (1-based) and the terms.
 StepHook = Callable[[str, int, dict[str, float]], None]
 
 

@@ -26,7 +26,7 @@ from torch.utils.data import DataLoader
 from baselines.cart.articulate import ArticulatedClouds, SeededReads
 from baselines.cart.artnet import ArtNet
 from baselines.cart.clustering import cluster_parts
-from baselines.cart.concurrent import train_stages_concurrently
+from baselines.cart.concurrent import StepHook, train_stages_concurrently
 from baselines.cart.config import CartConfig, StageConfig
 from baselines.cart.geometry import rotate_z
 from baselines.cart.infer import CartModel
@@ -35,9 +35,6 @@ from baselines.cart.segnet import SegNet
 from cartbench.data.sample import Command
 from cartbench.data.torch_dataset import CartDataset, collate
 from cartbench.errors import CartbenchError
-
-#: ``on_step(stage, step, losses)`` gets "segnet" or "artnet", the step (1-based) and the terms.
-StepHook = Callable[[str, int, dict[str, float]], None]
 
 
 @dataclass
@@ -213,7 +210,7 @@ class AllPartCommands(SeededReads):
             pi = int(rng.choice(idx))
             extra.append(Command(
                 point_index=pi, point=s.points[pi], target_node=k, target_state=k / (K - 1),
-                part_id=p.part_id, motion=(k / (K - 1) - p.state) * (p.q_open - p.q_closed),
+                part_id=p.part_id, motion=p.motion_to(k / (K - 1)),
                 joint_type=p.joint_type, axis=p.axis, pivot=p.pivot))
         room = max(self.max_commands - len(s.commands), 0)
         if len(extra) > room:

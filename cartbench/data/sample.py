@@ -30,6 +30,11 @@ class PartLabel:
     link_names: tuple[str, ...] = ()
     num_points: int = 0
 
+    def motion_to(self, state: float) -> float:
+        """The contract's signed motion from this part's state to normalised ``state``:
+        ``phi = (state - s) (q_open - q_closed)``, rad (revolute) or D (prismatic)."""
+        return (state - self.state) * (self.q_open - self.q_closed)
+
 
 @dataclass
 class Command:

@@ -61,6 +61,13 @@ class SeededReads(CartDataset):
         self._reads[row] = n_read + 1
         return row, s, np.random.default_rng([self.seed, row, n_read])
 
+    def reads(self) -> dict[int, int]:
+        """How often each row was read so far (what a resumed training run restores)."""
+        return dict(self._reads)
+
+    def load_reads(self, reads: dict[int, int]) -> None:
+        self._reads = {int(k): int(v) for k, v in reads.items()}
+
 
 class ArticulatedClouds(SeededReads):
     """Training clouds whose movable parts are each moved to a random state with probability

@@ -30,6 +30,7 @@ import torch.multiprocessing as mp
 
 from baselines.cart.artnet import ArtNet
 from baselines.cart.config import CartConfig
+from baselines.cart.progress import StageProgress
 from cartbench.errors import CartbenchError
 
 #: ``on_step(stage, step, losses)`` gets "segnet" or "artnet", the step (1-based) and the terms.
@@ -41,7 +42,8 @@ class _ParentGone(Exception):
 
 
 def _artnet_worker(train_path: str, cfg_dict: dict, K: int, device: str, threads: int,
-                   init_state: dict, weights_path: str, out: mp.Queue) -> None:
+                   init_state: dict, weights_path: str, progress: StageProgress | None,
+                   out: mp.Queue) -> None:
     from baselines.cart.train import art_dataset, train_artnet
 
     parent = os.getppid()
@@ -57,7 +59,8 @@ def _artnet_worker(train_path: str, cfg_dict: dict, K: int, device: str, threads
         cfg = CartConfig.from_dict(cfg_dict)
         artnet = ArtNet(cfg.artnet, K).to(device)
         artnet.load_state_dict(init_state)
-        log = train_artnet(artnet, art_dataset(train_path, cfg), None, cfg, device, report)
+        log = train_artnet(artnet, art_dataset(train_path, cfg), None, cfg, device, report,
+                           progress)
         tmp = weights_path + ".partial"
         torch.save({k: v.cpu() for k, v in artnet.state_dict().items()}, tmp)
         os.replace(tmp, weights_path)
@@ -108,10 +111,12 @@ class _Relay:
 def train_stages_concurrently(
     artnet: ArtNet, K: int, train_path: str | os.PathLike, cfg: CartConfig, device: str,
     train_segnet_here: Callable[[StepHook | None], dict], on_step: StepHook | None,
+    progress: StageProgress | None = None,
 ) -> tuple[dict, dict]:
     """Run ``train_segnet_here(hook)`` in this process and Art-Net (from ``artnet``'s current
     weights, on ground-truth masks) in a child; load the trained weights into ``artnet``.
-    Returns (Seg-Net log, Art-Net log)."""
+    With ``progress`` the child saves and resumes Art-Net's state there. Returns (Seg-Net
+    log, Art-Net log)."""
     threads = torch.get_num_threads()
     each = max(1, threads // 2)
     ctx = mp.get_context("spawn")
@@ -121,7 +126,7 @@ def train_stages_concurrently(
         init = {k: v.detach().cpu().clone() for k, v in artnet.state_dict().items()}
         proc = ctx.Process(target=_artnet_worker, daemon=True,
                            args=(str(train_path), cfg.to_dict(), int(K), device, each, init,
-                                 weights, messages))
+                                 weights, progress, messages))
         proc.start()
         relay = _Relay(messages, proc, on_step)
 

@@ -10,12 +10,16 @@ the ``ttsa`` setting. Settings (``--set KEY=VALUE``):
   ``{"seg_train.steps": 200, "cluster.radius": 0.04}``; with a checkpoint (``predict``) only
   the inference-time ``cluster.*`` and ``ttsa.*`` may differ from the checkpoint's;
 - ``ttsa``: adapt the motion head at test time; ``ttsa_steps``, ``ttsa_lr``: None = the
-  recipe's values.
+  recipe's values;
+- ``progress_every``: optimiser steps between two saves of a training stage's state.
 
 ``--epochs E`` sets both stages to ``E`` passes over the training file (their wall-clock caps
-stay). Training saves a checkpoint once Seg-Net is trained, so ``--resume`` after a later
-interruption skips Seg-Net and trains Art-Net in this process (the default recipe trains the
-two at once, README.md "The two stages run at once").
+stay). Each stage saves its state every ``progress_every`` steps (default 200) in
+``OUT/progress/`` (progress.py), and
+training saves a checkpoint once Seg-Net is trained; ``--resume`` after an interruption goes
+on from the last saved state of each stage: Seg-Net from its checkpoint or its progress file,
+Art-Net from its progress file (from its start when it has none). The loss rows of the steps
+restored are written to ``log.csv`` again, with the time of the resume in ``seconds``.
 """
 
 from __future__ import annotations
@@ -30,7 +34,8 @@ import torch
 from baselines.cart.checkpoint import FILENAME, load_cart, save_cart
 from baselines.cart.config import CartConfig, recipe
 from baselines.cart.infer import CartModel
-from baselines.cart.train import train_cart
+from baselines.cart.progress import DEFAULT_EVERY
+from baselines.cart.train import HISTORY_EVERY, train_cart
 from cartbench.errors import CartbenchError
 from cartbench.predictions.writer import CommandPrediction
 from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
@@ -38,7 +43,9 @@ from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
 _SEG_KEYS = ("total", "class", "state", "offset", "offset_dir")
 _ART_KEYS = ("total", "type", "motion", "prismatic_axis", "revolute_axis", "proj_dir",
              "proj_dist", "point_axis", "rotation")
-_LOG_EVERY = 10
+_LOG_EVERY = HISTORY_EVERY
+#: Where, in the training folder, each stage keeps its state partway (progress.py).
+PROGRESS_FOLDER = "progress"
 
 
 #: Settings a loaded checkpoint may change: they act only at inference.
@@ -68,6 +75,7 @@ class CartMethod(Predictor):
     trainable = True
     default_config: dict[str, Any] = {
         "recipe": "default", "overrides": {}, "ttsa": True, "ttsa_steps": None, "ttsa_lr": None,
+        "progress_every": DEFAULT_EVERY,
     }
     demo_recipe = {"config": {"recipe": "tiny"}}
 
@@ -92,6 +100,10 @@ class CartMethod(Predictor):
         if run.seed:
             cfg = cfg.with_overrides({"seed": int(run.seed)})
         self.cart_config = cfg
+        every = self.config["progress_every"]
+        if not isinstance(every, int) or isinstance(every, bool) or every < 1:
+            raise CartbenchError(f"method {self.name!r}: expected progress_every as a whole "
+                                 f"number of steps >= 1, got {every!r}")
         seg_steps = cfg.seg_train.steps
         empty = {f"seg_{k}": None for k in _SEG_KEYS} | {f"art_{k}": None for k in _ART_KEYS}
 
@@ -111,7 +123,9 @@ class CartMethod(Predictor):
 
         resume_model = self.model if self._segnet_done else None
         model, log = train_cart(train_path, cfg, device=run.device, on_step=on_step,
-                                model=resume_model, after_segnet=after_segnet)
+                                model=resume_model, after_segnet=after_segnet,
+                                progress_dir=Path(run.out_dir) / PROGRESS_FOLDER,
+                                progress_every=every)
         self.model = model
         self.meta = {"train_fingerprint": run.train_info.fingerprint,
                      "num_points": int(run.train_info.num_points), "train_log": log}

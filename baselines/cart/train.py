@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,10 +31,14 @@ from baselines.cart.config import CartConfig, StageConfig
 from baselines.cart.geometry import rotate_z
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
+from baselines.cart.progress import DEFAULT_EVERY, StageProgress
 from baselines.cart.segnet import SegNet
 from cartbench.data.sample import Command
 from cartbench.data.torch_dataset import CartDataset, collate
 from cartbench.errors import CartbenchError
+
+#: A stage's loss history keeps step 1 and every ``HISTORY_EVERY``-th step.
+HISTORY_EVERY = 10
 
 
 @dataclass
@@ -46,6 +50,8 @@ class StageLog:
     stopped_by_cap: bool = False
     first: dict[str, float] = field(default_factory=dict)
     last: dict[str, float] = field(default_factory=dict)
+    #: ``[step, losses]`` at step 1 and every ``HISTORY_EVERY``-th step.
+    history: list[list] = field(default_factory=list)
 
     @property
     def samples_per_second(self) -> float:
@@ -55,20 +61,44 @@ class StageLog:
         return {"stage": self.stage, "steps": self.steps, "samples": self.samples,
                 "seconds": round(self.seconds, 3), "stopped_by_cap": self.stopped_by_cap,
                 "samples_per_second": round(self.samples_per_second, 3),
-                "first_losses": self.first, "last_losses": self.last}
+                "first_losses": self.first, "last_losses": self.last, "history": self.history}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> StageLog:
+        return cls(d["stage"], int(d["steps"]), int(d["samples"]), float(d["seconds"]),
+                   bool(d["stopped_by_cap"]), dict(d["first_losses"]), dict(d["last_losses"]),
+                   [list(h) for h in d.get("history", [])])
 
 
-def _batches(ds: CartDataset, batch_size: int, seed: int) -> Iterator[dict]:
-    """Endless shuffled batches (a new seeded permutation each epoch)."""
-    if len(ds) == 0:
-        raise CartbenchError(f"{ds.path}: no training samples")
-    epoch = 0
-    while True:
-        g = torch.Generator().manual_seed(seed * 1000 + epoch)
-        loader = DataLoader(ds, batch_size=min(batch_size, len(ds)), shuffle=True, generator=g,
-                            collate_fn=collate, drop_last=True, num_workers=0)
-        yield from loader
-        epoch += 1
+class BatchStream:
+    """Endless shuffled batches from batch ``start`` on: a new permutation each epoch, the one
+    a ``DataLoader(shuffle=True, drop_last=True)`` draws with a generator seeded
+    ``seed * 1000 + epoch``. Batches are drawn as indices first, so skipping the ``start``
+    batches of a resumed stage reads no sample."""
+
+    def __init__(self, ds: CartDataset, batch_size: int, seed: int, start: int = 0) -> None:
+        if len(ds) == 0:
+            raise CartbenchError(f"{ds.path}: no training samples")
+        self.ds, self.seed = ds, int(seed)
+        self.batch_size = min(int(batch_size), len(ds))
+        self.epoch, self.position = divmod(int(start), len(ds) // self.batch_size)
+        self._order = self._epoch_order(self.epoch)
+
+    def _epoch_order(self, epoch: int) -> list[list[int]]:
+        g = torch.Generator().manual_seed(self.seed * 1000 + epoch)
+        return list(DataLoader(range(len(self.ds)), batch_size=self.batch_size, shuffle=True,
+                               generator=g, collate_fn=list, drop_last=True))
+
+    def __iter__(self) -> BatchStream:
+        return self
+
+    def __next__(self) -> dict:
+        if self.position == len(self._order):
+            self.epoch, self.position = self.epoch + 1, 0
+            self._order = self._epoch_order(self.epoch)
+        idx = self._order[self.position]
+        self.position += 1
+        return collate([self.ds[i] for i in idx])
 
 
 def augment(batch: dict, rng: np.random.Generator, max_deg: float) -> dict:
@@ -89,11 +119,14 @@ def _to(batch: dict, device: str) -> dict:
 
 
 class _Clock:
-    def __init__(self, stage: StageConfig) -> None:
-        self.stage, self.t0 = stage, time.perf_counter()
+    """A stage's elapsed training time (``seconds0`` from earlier sessions of a resumed
+    stage) and its learning-rate schedule."""
+
+    def __init__(self, stage: StageConfig, seconds0: float = 0.0) -> None:
+        self.stage, self.seconds0, self.t0 = stage, float(seconds0), time.perf_counter()
 
     def elapsed(self) -> float:
-        return time.perf_counter() - self.t0
+        return self.seconds0 + time.perf_counter() - self.t0
 
     def progress(self, step: int) -> float:
         p = step / max(self.stage.steps, 1)
@@ -105,17 +138,54 @@ class _Clock:
         return self.stage.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * self.progress(step))))
 
 
+def _restore(progress: StageProgress | None, model: torch.nn.Module,
+             opt: torch.optim.Optimizer, rng: np.random.Generator, ds: CartDataset
+             ) -> tuple[StageLog | None, dict]:
+    """Load a saved stage state into the model, optimiser, generators and dataset."""
+    state = None if progress is None else progress.load()
+    if state is None:
+        return None, {}
+    model.load_state_dict(state["model"])
+    opt.load_state_dict(state["optimizer"])
+    rng.bit_generator.state = state["rng"]
+    torch.set_rng_state(state["torch_rng"])
+    if isinstance(ds, SeededReads):
+        ds.load_reads(state["dataset"])
+    return StageLog.from_dict(state["log"]), state
+
+
+def _save(progress: StageProgress, model: torch.nn.Module, opt: torch.optim.Optimizer,
+          rng: np.random.Generator, ds: CartDataset, log: StageLog, seconds: float,
+          finished: bool) -> None:
+    progress.save({
+        "step": log.steps, "finished": finished, "seconds": seconds,
+        "model": model.state_dict(), "optimizer": opt.state_dict(),
+        "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+        "dataset": ds.reads() if isinstance(ds, SeededReads) else {},
+        "log": log.to_dict(),
+    })
+
+
 def _stage_loop(name: str, stage: StageConfig, model: torch.nn.Module, ds: CartDataset,
-                seed: int, step_fn: Callable[[dict], dict[str, torch.Tensor]],
-                on_step: StepHook | None) -> StageLog:
-    log = StageLog(name)
+                seed: int, rng: np.random.Generator,
+                step_fn: Callable[[dict], dict[str, torch.Tensor]],
+                on_step: StepHook | None, progress: StageProgress | None = None) -> StageLog:
+    """Adam over ``stage.steps`` steps (or until the cap). With ``progress`` the stage's state
+    is saved every ``progress.every`` steps and at the end, and a saved state is resumed
+    from: its loss history is replayed through ``on_step`` first, then training goes on."""
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=stage.lr)
-    clock = _Clock(stage)
-    batches = _batches(ds, stage.batch_size, seed)
+    restored, state = _restore(progress, model, opt, rng, ds)
+    log = restored or StageLog(name)
+    if restored is not None and on_step is not None:
+        for step, values in log.history:
+            on_step(name, int(step), values)
+    clock = _Clock(stage, state.get("seconds", 0.0))
+    batches = BatchStream(ds, stage.batch_size, seed, start=log.steps)
     model.train()
-    for step in range(stage.steps):
+    step = log.steps
+    while not state.get("finished", False) and step < stage.steps:
         if clock.progress(step) >= 1.0 and step > 0:
-            log.stopped_by_cap = step < stage.steps
+            log.stopped_by_cap = True
             break
         for g in opt.param_groups:
             g["lr"] = clock.lr(step)
@@ -125,19 +195,28 @@ def _stage_loop(name: str, stage: StageConfig, model: torch.nn.Module, ds: CartD
         terms["total"].backward()
         opt.step()
         values = {k: round(float(v.detach()), 6) for k, v in terms.items()}
-        if step == 0:
+        step += 1
+        if step == 1:
             log.first = values
+        if step == 1 or step % HISTORY_EVERY == 0:
+            log.history.append([step, values])
         log.last = values
-        log.steps = step + 1
+        log.steps = step
         log.samples += int(batch["points"].shape[0])
         if on_step is not None:
-            on_step(name, step + 1, values)
+            on_step(name, step, values)
+        if progress is not None and step % progress.every == 0 and step < stage.steps:
+            _save(progress, model, opt, rng, ds, log, clock.elapsed(), finished=False)
     log.seconds = clock.elapsed()
+    if progress is not None and not state.get("finished", False):
+        _save(progress, model, opt, rng, ds, log, log.seconds, finished=True)
     return log
 
 
 def train_segnet(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str = "cpu",
-                 on_step: StepHook | None = None) -> StageLog:
+                 on_step: StepHook | None = None, progress: StageProgress | None = None
+                 ) -> StageLog:
+    """Seg-Net on ``ds``; with ``progress``, resumable (:func:`_stage_loop`)."""
     rng = np.random.default_rng([cfg.seed, 1])
 
     def step(batch: dict) -> dict[str, torch.Tensor]:
@@ -145,7 +224,8 @@ def train_segnet(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str =
         return seg_loss(segnet(b["points"]), b["point_movable"], b["point_state"],
                         b["point_offset"])
 
-    return _stage_loop("segnet", cfg.seg_train, segnet, ds, cfg.seed, step, on_step)
+    return _stage_loop("segnet", cfg.seg_train, segnet, ds, cfg.seed, rng, step, on_step,
+                       progress)
 
 
 @torch.no_grad()
@@ -220,11 +300,11 @@ class AllPartCommands(SeededReads):
 
 
 def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] | None,
-                 cfg: CartConfig, device: str = "cpu", on_step: StepHook | None = None
-                 ) -> StageLog:
+                 cfg: CartConfig, device: str = "cpu", on_step: StepHook | None = None,
+                 progress: StageProgress | None = None) -> StageLog:
     """Art-Net on ``ds`` (a :class:`AllPartCommands` for ``cfg.art_commands == "all_parts"``),
     each command's part from the frozen Seg-Net's cluster ``labels`` (None: the ground-truth
-    parts)."""
+    parts); with ``progress``, resumable (:func:`_stage_loop`)."""
     rng = np.random.default_rng([cfg.seed, 2])
     torch.manual_seed(cfg.seed + 1)  # the same run in this process or in a concurrent one
 
@@ -237,7 +317,8 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
                         b["command_axis"], b["command_pivot"], b["command_motion"],
                         cfg.artnet.axis_loss)
 
-    return _stage_loop("artnet", cfg.art_train, artnet, ds, cfg.seed + 1, step, on_step)
+    return _stage_loop("artnet", cfg.art_train, artnet, ds, cfg.seed + 1, rng, step, on_step,
+                       progress)
 
 
 def seg_dataset(train_path: str | os.PathLike, cfg: CartConfig) -> CartDataset:
@@ -257,15 +338,18 @@ def art_dataset(train_path: str | os.PathLike, cfg: CartConfig) -> CartDataset:
 def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = "cpu",
                on_step: StepHook | None = None, log: Callable[[str], None] | None = None,
                model: CartModel | None = None,
-               after_segnet: Callable[[CartModel, dict], None] | None = None
-               ) -> tuple[CartModel, dict]:
+               after_segnet: Callable[[CartModel, dict], None] | None = None,
+               progress_dir: str | os.PathLike | None = None,
+               progress_every: int = DEFAULT_EVERY) -> tuple[CartModel, dict]:
     """Train both networks on ``train_path``; returns the model and a JSON-able training log.
 
     ``cfg.stage_schedule``: ``"sequential"`` trains Seg-Net, then Art-Net on its clusters;
     ``"concurrent"`` trains both at once (:mod:`baselines.cart.concurrent`), Art-Net on the
     ground-truth parts. ``model``: a model whose Seg-Net is already trained (a resumed run);
     Seg-Net training is then skipped and Art-Net trains here. ``after_segnet(model, seg_log)``
-    is called once Seg-Net is trained (the predictor checkpoints there).
+    is called once Seg-Net is trained (the predictor checkpoints there). ``progress_dir``: a
+    folder where each stage saves its state every ``progress_every`` steps
+    (:mod:`baselines.cart.progress`) and resumes from what it finds there.
     """
     torch.manual_seed(cfg.seed)
     ds = CartDataset(train_path)
@@ -280,10 +364,15 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
     if model is None:
         model = CartModel(cfg, ds.info.K, device=device)
 
+    def progress(stage: str) -> StageProgress | None:
+        if progress_dir is None:
+            return None
+        return StageProgress.in_folder(progress_dir, stage, cfg.to_dict(), progress_every)
+
     def segnet_stage(hook: StepHook | None) -> dict:
         say(f"cart: Seg-Net, {cfg.seg_train.steps} steps of {cfg.seg_train.batch_size}")
         seg_log = train_segnet(model.segnet, seg_dataset(train_path, cfg), cfg, device,
-                               hook).to_dict()
+                               hook, progress("segnet")).to_dict()
         say(f"cart: Seg-Net done in {seg_log['seconds']:.0f} s")
         if after_segnet is not None:
             after_segnet(model, seg_log)
@@ -294,7 +383,7 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
         say(f"cart: Art-Net, {cfg.art_train.steps} steps of {cfg.art_train.batch_size}, in a "
             f"second process on ground-truth parts")
         seg, art = train_stages_concurrently(model.artnet, model.K, train_path, cfg, device,
-                                             segnet_stage, on_step)
+                                             segnet_stage, on_step, progress("artnet"))
         say(f"cart: Art-Net done in {art['seconds']:.0f} s")
     else:
         if resumed:
@@ -313,7 +402,7 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
             mask_seconds = time.perf_counter() - t0
         say(f"cart: Art-Net, {cfg.art_train.steps} steps of {cfg.art_train.batch_size}")
         art = train_artnet(model.artnet, art_dataset(train_path, cfg), labels, cfg, device,
-                           on_step).to_dict()
+                           on_step, progress("artnet")).to_dict()
         say(f"cart: Art-Net done in {art['seconds']:.0f} s")
     for p in model.segnet.parameters():
         p.requires_grad_(True)

@@ -199,3 +199,40 @@ def test_config_flag_defaults_and_legacy_checkpoints(tmp_path):
     torch.save(blob, path)
     loaded, _ = load_cart(path)
     assert loaded.cfg.artnet.axis_loss == "signed"
+
+
+def test_upward_targets_turn_down_pointing_hinges_only():
+    from baselines.cart.losses import upward_targets
+
+    axis = torch.tensor([[[0.0, 0.0, -1.0], [0.0, 0.6, -0.8], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0],
+                          [0.0, 0.0, 1.0]]])
+    motion = torch.tensor([[0.7, 0.4, 0.3, 0.2, -0.5]])
+    revolute = torch.tensor([[True, True, True, False, True]])
+    u, phi = upward_targets(axis, motion, revolute)
+    torch.testing.assert_close(u, torch.tensor([[[0.0, 0.0, 1.0], [0.0, -0.6, 0.8],
+                                                 [1.0, 0.0, 0.0], [0.0, 0.0, -1.0],
+                                                 [0.0, 0.0, 1.0]]]))
+    torch.testing.assert_close(phi, torch.tensor([[-0.7, -0.4, 0.3, 0.2, -0.5]]))
+
+
+def test_upward_loss_charges_a_down_hinge_for_its_upward_twin_only():
+    """A -z hinge opening by +phi: the upward loss costs nothing for (+z, -phi), which is the
+    same rigid motion, and is charged for the label's own orientation; the signed loss the
+    other way round."""
+    pts, axis, pivot, motion, jt, z, d = _case()
+    down = axis.clone()
+    down[0, 0] = -axis[0, 0]  # revolute: -z, opening by +0.7
+    twin = torch.stack([axis[0, 0], down[0, 1]]).view(1, 2, 1, 3).expand(1, 2, N, 3)
+    twin_motion = torch.stack([-motion[0, 0], motion[0, 1]]).view(1, 2, 1).expand(1, 2, N)
+    label = down.unsqueeze(2).expand(1, 2, N, 3)
+    label_motion = motion.unsqueeze(-1).expand(1, 2, N)
+    up_twin = _loss(_output(twin, twin_motion, z, d), pts, jt, down, pivot, motion, "upward")
+    up_label = _loss(_output(label, label_motion, z, d), pts, jt, down, pivot, motion, "upward")
+    signed_label = _loss(_output(label, label_motion, z, d), pts, jt, down, pivot, motion,
+                         "signed")
+    for k in ("motion", "rotation", "point_axis", "proj_dist"):
+        assert float(up_twin[k]) == pytest.approx(0.0, abs=1e-5), k
+    assert float(up_twin["revolute_axis"]) == pytest.approx(CLAMP_FLOOR, abs=1e-5)
+    torch.testing.assert_close(up_twin["total"], signed_label["total"])
+    assert float(up_label["revolute_axis"]) == pytest.approx(math.pi - CLAMP_FLOOR, abs=1e-4)
+    assert float(up_label["motion"]) == pytest.approx(0.7, abs=1e-5)  # |0.7 - (-0.7)| / 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from baselines.common.pointnet2 import (
@@ -98,3 +99,39 @@ def test_backbone_shapes_and_gradients():
     assert out.shape == (2, 256, 16) and net.out_channels == 16
     out.square().mean().backward()
     assert feats.grad is not None and feats.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("dims", [1, 2])
+def test_point_mlp_is_the_channels_first_conv_batchnorm_relu_stack(dims):
+    """PointMLP computes channels-last what Conv(1x1)/BatchNorm/ReLU compute channels-first:
+    outputs, input gradients and running statistics agree (train and eval), and the two
+    layouts' state dicts are interchangeable."""
+    from torch import nn
+
+    from baselines.common.pointnet2 import PointMLP
+
+    torch.manual_seed(0)
+    mlp = PointMLP(5, (7, 4), dims=dims)
+    conv, norm = (nn.Conv1d, nn.BatchNorm1d) if dims == 1 else (nn.Conv2d, nn.BatchNorm2d)
+    ref = nn.Sequential(conv(5, 7, 1, bias=False), norm(7), nn.ReLU(),
+                        conv(7, 4, 1, bias=False), norm(4), nn.ReLU())
+    ref.load_state_dict(mlp.state_dict())
+    shape = (3, 11, 5) if dims == 1 else (3, 6, 9, 5)  # (B, N, C) or (B, S, K, C)
+    x = torch.randn(shape, dtype=torch.float64, requires_grad=True)
+    mlp, ref = mlp.double(), ref.double()
+
+    def first(v):  # channels-last -> channels-first
+        return v.movedim(-1, 1)
+
+    for _ in range(2):  # two training steps: running statistics move
+        y, y_ref = mlp(x), ref(first(x)).movedim(1, -1)
+        torch.testing.assert_close(y, y_ref)
+        g, = torch.autograd.grad((y * y.detach().cos()).sum(), x)
+        g_ref, = torch.autograd.grad((y_ref * y_ref.detach().cos()).sum(), x)
+        torch.testing.assert_close(g, g_ref)
+    for k, v in ref.state_dict().items():
+        torch.testing.assert_close(mlp.state_dict()[k], v, msg=k)
+    assert mlp.state_dict()["1.num_batches_tracked"] == 2
+    mlp.eval()
+    ref.eval()
+    torch.testing.assert_close(mlp(x), ref(first(x)).movedim(1, -1))

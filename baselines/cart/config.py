@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from cartbench.errors import CartbenchError
 
 #: Art-Net axis-loss variants (see :class:`ArtNetConfig`).
-AXIS_LOSSES = ("signed", "sign_agnostic")
+AXIS_LOSSES = ("signed", "sign_agnostic", "upward")
 #: How the two training stages are scheduled (see :class:`CartConfig`).
 STAGE_SCHEDULES = ("sequential", "concurrent")
 #: What a stored configuration that predates ``artnet.axis_loss`` was trained with.
@@ -34,7 +34,9 @@ class ArtNetConfig:
     """Art-Net: PointNet++ SSG levels ``(npoint, radius, nsample, mlp)``, propagation widths,
     command-MLP width and per-head hidden width.
 
-    ``axis_loss``: ``"signed"`` (default) is the paper's Eq. (5) as written;
+    ``axis_loss``: ``"signed"`` (default) is the paper's Eq. (5) as written; ``"upward"``
+    (README.md "Upward hinge targets") trains near-vertical revolute axes as ``(+z, -phi)``
+    where the label is ``(-z, phi)``, the same rigid motion;
     ``"sign_agnostic"`` (README.md "Sign-agnostic axis loss", an option measured once and not
     better overall at the CPU budget) scores axes by ``arccos(|u_hat . u|)``, flips the motion
     target with the predicted orientation, and votes per-point axes sign-consistently. A stored

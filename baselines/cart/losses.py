@@ -16,6 +16,9 @@ from baselines.cart.geometry import foot_on_axis, rodrigues
 from baselines.cart.segnet import SegOutput
 
 _COS_CLAMP = 1.0 - 1e-4  # keeps arccos' gradient finite at perfect alignment
+#: ``axis_loss = "upward"``: revolute axes whose z component is below ``-UPWARD_MIN_Z`` (more
+#: than 60 degrees from horizontal, pointing down) are trained as ``(-u, -phi)``.
+UPWARD_MIN_Z = 0.5
 
 
 def safe_arccos(cos: torch.Tensor) -> torch.Tensor:
@@ -47,6 +50,16 @@ def orientation_sign(pred_axis: torch.Tensor, axis: torch.Tensor) -> torch.Tenso
     return torch.where(dot < 0, -torch.ones_like(dot), torch.ones_like(dot))
 
 
+def upward_targets(axis: torch.Tensor, motion: torch.Tensor, revolute: torch.Tensor
+                   ) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(u, phi)`` turned to ``(-u, -phi)`` where ``revolute`` and ``u_z < -UPWARD_MIN_Z``:
+    the same rigid motion, with near-vertical hinges pointing up. ``axis`` (..., 3), ``motion``
+    and ``revolute`` (...)."""
+    flip = revolute & (axis[..., 2] < -UPWARD_MIN_Z)
+    sign = torch.where(flip, -1.0, 1.0).to(axis.dtype)
+    return axis * sign.unsqueeze(-1), motion * sign
+
+
 def art_loss(out: ArtOutput, points: torch.Tensor, part_mask: torch.Tensor,
              command_mask: torch.Tensor, joint_type: torch.Tensor, axis: torch.Tensor,
              pivot: torch.Tensor, motion: torch.Tensor, axis_loss: str = "signed"
@@ -61,11 +74,16 @@ def art_loss(out: ArtOutput, points: torch.Tensor, part_mask: torch.Tensor,
     ``phi``. ``"sign_agnostic"``: ``arccos(|u_hat . u|)`` and motion target ``s * phi`` with
     ``s = sign(u_hat . u)`` per point (detached; the revolute axis head for revolute commands,
     the prismatic one for prismatic), so ``(u_hat, phi_hat) = (-u, -phi)`` costs nothing. The
-    rotation term is invariant to ``(u, phi) -> (-u, -phi)`` and the same in both.
+    rotation term is invariant to ``(u, phi) -> (-u, -phi)`` and the same in all three.
+    ``"upward"``: Eq. (5) on targets turned by :func:`upward_targets`, so that a vertical hinge
+    is +z whichever side of the door it is on, and the side shows in the motion's sign.
     """
-    if axis_loss not in ("sign_agnostic", "signed"):
-        raise ValueError(f"axis_loss must be 'sign_agnostic' or 'signed', got {axis_loss!r}")
+    if axis_loss not in ("sign_agnostic", "signed", "upward"):
+        raise ValueError(f"axis_loss must be 'sign_agnostic', 'signed' or 'upward', got "
+                         f"{axis_loss!r}")
     agnostic = axis_loss == "sign_agnostic"
+    if axis_loss == "upward":
+        axis, motion = upward_targets(axis, motion, joint_type == 0)
     w = (part_mask & command_mask.unsqueeze(-1)).to(points.dtype)  # (B, C, N)
     per_cmd = w.sum(-1).clamp(min=1)
 

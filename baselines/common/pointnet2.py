@@ -11,6 +11,9 @@
   about 3x faster than ``torch.cdist`` + ``topk`` at N = 2048, ``benchmarks/bench_knn.py``); on
   other devices ``cdist`` + ``topk``.
 - Feature propagation interpolates with inverse squared distance weights of the 3 nearest points.
+- Shared MLPs (:class:`PointMLP`) run channels-last as matrix products, not as 1x1
+  convolutions: the same parameters, and on CPU one default Art-Net training step fell from
+  414 to 339-360 ms (``benchmarks/bench_point_mlp.py``).
 
 Shapes are batch-first: ``xyz`` (B, N, 3), features (B, N, C). Units are the caller's (D here).
 """
@@ -23,6 +26,7 @@ from dataclasses import dataclass
 import fpsample
 import numpy as np
 import torch
+import torch.nn.functional as F
 from scipy.spatial import cKDTree
 from torch import nn
 
@@ -88,20 +92,48 @@ def three_nn_interpolate(xyz_to: torch.Tensor, xyz_from: torch.Tensor,
     return (gather_points(feats_from, idx) * w.unsqueeze(-1)).sum(dim=2)
 
 
-def _mlp2d(c_in: int, widths: Sequence[int]) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for w in widths:
-        layers += [nn.Conv2d(c_in, w, 1, bias=False), nn.BatchNorm2d(w), nn.ReLU()]
-        c_in = w
-    return nn.Sequential(*layers)
+def _batch_norm(bn: nn.modules.batchnorm._BatchNorm, rows: torch.Tensor) -> torch.Tensor:
+    """``bn`` applied to rows (M, C), with its own buffers and update rule (as its forward)."""
+    if bn.training:
+        bn.num_batches_tracked.add_(1)
+        momentum = (1.0 / float(bn.num_batches_tracked) if bn.momentum is None
+                    else bn.momentum)
+    else:
+        momentum = 0.0
+    return F.batch_norm(rows, bn.running_mean, bn.running_var, bn.weight, bn.bias, bn.training,
+                        momentum, bn.eps)
 
 
-def _mlp1d(c_in: int, widths: Sequence[int]) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for w in widths:
-        layers += [nn.Conv1d(c_in, w, 1, bias=False), nn.BatchNorm1d(w), nn.ReLU()]
-        c_in = w
-    return nn.Sequential(*layers)
+class PointMLP(nn.Sequential):
+    """A shared MLP on the last (channel) dimension of features (..., C): layers of 1x1
+    convolution without bias, BatchNorm and ReLU.
+
+    The children are the ``Conv{dims}d`` / ``BatchNorm{dims}d`` / ``ReLU`` modules of the
+    channels-first layout (same parameter names and shapes, so weights saved by either load in
+    the other), but the forward pass multiplies channels-last rows by the flattened kernels:
+    on CPU that avoids PyTorch's ``slow_conv2d`` path for 1x1 kernels and the permutes
+    (``benchmarks/bench_point_mlp.py``). BatchNorm statistics are over all rows, the same
+    elements as over (B, S, K) in the channels-first layout; the results agree up to rounding
+    (tested).
+    """
+
+    def __init__(self, c_in: int, widths: Sequence[int], dims: int) -> None:
+        if dims not in (1, 2):
+            raise ValueError(f"expected dims 1 or 2, got {dims!r}")
+        conv, norm = (nn.Conv1d, nn.BatchNorm1d) if dims == 1 else (nn.Conv2d, nn.BatchNorm2d)
+        layers: list[nn.Module] = []
+        for w in widths:
+            layers += [conv(c_in, w, 1, bias=False), norm(w), nn.ReLU()]
+            c_in = w
+        super().__init__(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        lead = x.shape[:-1]
+        rows = x.reshape(-1, x.shape[-1])
+        for i in range(0, len(self), 3):
+            rows = F.linear(rows, self[i].weight.flatten(1))
+            rows = torch.relu(_batch_norm(self[i + 1], rows))
+        return rows.reshape(*lead, rows.shape[-1])
 
 
 class SetAbstraction(nn.Module):
@@ -115,7 +147,7 @@ class SetAbstraction(nn.Module):
                  mlp: Sequence[int]) -> None:
         super().__init__()
         self.npoint, self.radius, self.nsample = npoint, radius, nsample
-        self.mlp = _mlp2d(c_in + 3, mlp)
+        self.mlp = PointMLP(c_in + 3, mlp, dims=2)
         self.out_channels = mlp[-1]
 
     def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None
@@ -132,8 +164,7 @@ class SetAbstraction(nn.Module):
             grouped_xyz = gather_points(xyz, idx) - centres.unsqueeze(2)
             grouped = grouped_xyz if feats is None else torch.cat(
                 [grouped_xyz, gather_points(feats, idx)], dim=-1)
-        x = self.mlp(grouped.permute(0, 3, 1, 2))  # (B, C, S, K)
-        return centres, x.max(dim=-1).values.transpose(1, 2)
+        return centres, self.mlp(grouped).max(dim=2).values  # (B, S, K, C) -> (B, S, C)
 
 
 class FeaturePropagation(nn.Module):
@@ -141,7 +172,7 @@ class FeaturePropagation(nn.Module):
 
     def __init__(self, c_in: int, mlp: Sequence[int]) -> None:
         super().__init__()
-        self.mlp = _mlp1d(c_in, mlp)
+        self.mlp = PointMLP(c_in, mlp, dims=1)
         self.out_channels = mlp[-1]
 
     def forward(self, xyz_fine: torch.Tensor, xyz_coarse: torch.Tensor, fine: torch.Tensor | None,
@@ -151,7 +182,7 @@ class FeaturePropagation(nn.Module):
         else:
             up = three_nn_interpolate(xyz_fine, xyz_coarse, coarse)
         x = up if fine is None else torch.cat([fine, up], dim=-1)
-        return self.mlp(x.transpose(1, 2)).transpose(1, 2)
+        return self.mlp(x)
 
 
 @dataclass(frozen=True)

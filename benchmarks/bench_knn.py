@@ -22,7 +22,7 @@ import torch
 from baselines.common.pointnet2 import knn
 
 
-def _median_ms(fn, repeats: int) -> float:
+def median_ms(fn, repeats: int) -> float:
     fn()
     times = []
     for _ in range(repeats):
@@ -47,8 +47,8 @@ def main() -> None:
         def brute(query=query, ref=ref, k=k):
             return torch.topk(torch.cdist(query, ref), k, dim=-1, largest=False)
 
-        tree_ms = _median_ms(lambda query=query, ref=ref, k=k: knn(query, ref, k), args.repeats)
-        brute_ms = _median_ms(brute, args.repeats)
+        tree_ms = median_ms(lambda query=query, ref=ref, k=k: knn(query, ref, k), args.repeats)
+        brute_ms = median_ms(brute, args.repeats)
         gap = float((knn(query, ref, k)[0] - brute()[0]).abs().max())
         print(f"{name:10s} B={args.batch} N={args.points} k={k}: k-d tree {tree_ms:.1f} ms, "
               f"cdist+topk {brute_ms:.1f} ms ({brute_ms / tree_ms:.1f}x); "

@@ -14,23 +14,12 @@ Prints milliseconds per forward + backward (median of ``--repeats``), one torch 
 from __future__ import annotations
 
 import argparse
-import time
 
-import numpy as np
 import torch
+from bench_knn import median_ms  # run as a script: benchmarks/ is on sys.path
 from torch import nn
 
 from baselines.common.pointnet2 import PointMLP
-
-
-def _median_ms(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1000 * float(np.median(times))
 
 
 def main() -> None:
@@ -57,8 +46,8 @@ def main() -> None:
     def first():
         ref(x.permute(0, 3, 1, 2)).max(dim=-1).values.sum().backward()
 
-    print(f"first level MLP, B = {args.batch}: channels-last {_median_ms(last, args.repeats):.1f}"
-          f" ms, channels-first conv {_median_ms(first, args.repeats):.1f} ms (fwd + bwd)")
+    print(f"first level MLP, B = {args.batch}: channels-last {median_ms(last, args.repeats):.1f}"
+          f" ms, channels-first conv {median_ms(first, args.repeats):.1f} ms (fwd + bwd)")
 
     from baselines.cart.artnet import ArtNet
     from baselines.cart.config import recipe
@@ -81,7 +70,7 @@ def main() -> None:
         art_loss(out, pts, part, cmd, jt, axis, pivot, motion)["total"].backward()
 
     print(f"Art-Net training step, B = {args.batch}, N = 2048: "
-          f"{_median_ms(step, args.repeats):.0f} ms (fwd + loss + bwd)")
+          f"{median_ms(step, args.repeats):.0f} ms (fwd + loss + bwd)")
 
 
 if __name__ == "__main__":

@@ -37,8 +37,8 @@ class ArtNetConfig:
     ``axis_loss``: ``"signed"`` (default) is the paper's Eq. (5) as written; ``"upward"``
     (README.md "Upward hinge targets") trains near-vertical revolute axes as ``(+z, -phi)``
     where the label is ``(-z, phi)``, the same rigid motion;
-    ``"sign_agnostic"`` (README.md "Sign-agnostic axis loss", an option measured once and not
-    better overall at the CPU budget) scores axes by ``arccos(|u_hat . u|)``, flips the motion
+    ``"sign_agnostic"`` (README.md "Sign-agnostic axis loss", an option measured three times and
+    not better overall at the CPU budget) scores axes by ``arccos(|u_hat . u|)``, flips the motion
     target with the predicted orientation, and votes per-point axes sign-consistently. A stored
     configuration without the field (older checkpoints) means ``"signed"``.
 

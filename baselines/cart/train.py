@@ -3,8 +3,9 @@
 Data: a ``cartbench-data/1`` split read through :class:`cartbench.data.torch_dataset.CartDataset`
 (sample frame, D, rad). Each training batch is turned by a random yaw about +z (points, offsets,
 axes and pivots alike; ``yaw_augment_deg``). Adam with a cosine decay to 5 % of the learning
-rate; the decay follows ``max(step / steps, elapsed / max_minutes)`` so a stage stopped by its
-wall-clock cap still ends annealed. Art-Net's part masks come from the frozen Seg-Net's clusters,
+rate over the stage's progress (:mod:`baselines.common.schedule`: the step count, or the clock
+where a stage falls behind its wall-clock cap, so a stage stopped by its cap still ends
+annealed). Art-Net's part masks come from the frozen Seg-Net's clusters,
 computed once before Art-Net trains (the command point's cluster; the ground-truth part where
 the command point fell in no cluster). With ``cfg.art_commands == "all_parts"`` Art-Net also
 trains on every other movable part of a cloud as a command (:class:`AllPartCommands`).
@@ -33,6 +34,7 @@ from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
 from baselines.cart.progress import DEFAULT_EVERY, StageProgress
 from baselines.cart.segnet import SegNet
+from baselines.common.schedule import cosine_lr, stage_progress
 from cartbench.data.sample import Command
 from cartbench.data.torch_dataset import CartDataset, collate
 from cartbench.errors import CartbenchError
@@ -129,13 +131,10 @@ class _Clock:
         return self.seconds0 + time.perf_counter() - self.t0
 
     def progress(self, step: int) -> float:
-        p = step / max(self.stage.steps, 1)
-        if self.stage.max_minutes > 0:
-            p = max(p, self.elapsed() / (60 * self.stage.max_minutes))
-        return min(p, 1.0)
+        return stage_progress(step, self.stage.steps, self.elapsed(), self.stage.max_minutes)
 
     def lr(self, step: int) -> float:
-        return self.stage.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * self.progress(step))))
+        return cosine_lr(self.stage.lr, self.progress(step))
 
 
 def _restore(progress: StageProgress | None, model: torch.nn.Module,

@@ -13,9 +13,10 @@ lengths in D (rest bounding-box diagonal), angles in radians, states normalised 
   its own part's joint type, axis, pivot and motion range (``pt_*``), so a per-point head can be
   supervised without a per-part loop.
 - :func:`rotate_batch` turns a batch about +z (every geometric field alike).
-- :func:`run_stage` is Adam with a cosine decay to 5 % of the learning rate; the decay follows
-  ``max(step / steps, elapsed / max_minutes)`` (Cart's schedule), so a stage stopped by its
-  wall-clock cap still ends annealed.
+- :func:`run_stage` is Adam with a cosine decay to 5 % of the learning rate over the stage's
+  progress (:mod:`baselines.common.schedule`, Cart's schedule): the step count, or the clock
+  where a stage falls behind its wall-clock cap, so a stage stopped by its cap still ends
+  annealed.
 - :func:`vote_direction` and :func:`point_nearest_origin` turn per-point votes into one axis.
 """
 
@@ -32,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from baselines.common.schedule import cosine_lr, stage_progress
 from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 
@@ -303,13 +305,11 @@ def run_stage(name: str, stage: Stage, params: Sequence[torch.nn.Parameter],
     opt = torch.optim.Adam(list(params), lr=stage.lr)
     t0 = time.perf_counter()
     for step in range(stage.steps):
-        p = step / max(stage.steps, 1)
-        if stage.max_minutes > 0:
-            p = max(p, (time.perf_counter() - t0) / (60.0 * stage.max_minutes))
+        p = stage_progress(step, stage.steps, time.perf_counter() - t0, stage.max_minutes)
         if p >= 1.0 and step > 0:
             res.stopped_by_cap = True
             break
-        lr = stage.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(p, 1.0))))
+        lr = cosine_lr(stage.lr, p)
         for g in opt.param_groups:
             g["lr"] = lr
         terms = loss_fn(next(batch_iter))

@@ -12,8 +12,8 @@
   other devices ``cdist`` + ``topk``.
 - Feature propagation interpolates with inverse squared distance weights of the 3 nearest points.
 - Shared MLPs (:class:`PointMLP`) run channels-last as matrix products, not as 1x1
-  convolutions: the same parameters, and on CPU one default Art-Net training step fell from
-  414 to 339-360 ms (``benchmarks/bench_point_mlp.py``).
+  convolutions: the same parameters, and on an idle 2-core CPU one default Art-Net training
+  step (B = 8, N = 2048) fell from 360 to 319 ms (``benchmarks/bench_point_mlp.py``).
 
 Shapes are batch-first: ``xyz`` (B, N, 3), features (B, N, C). Units are the caller's (D here).
 """

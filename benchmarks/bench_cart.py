@@ -7,10 +7,12 @@ Usage::
         [--recipe default] [--steps 10] [--samples 10] [--threads 2] [--weights cart.pt]
 
 Training: ``--steps`` optimiser steps of each stage at the recipe's batch size (after one
-warm-up step), from fresh weights. Inference: ``--samples`` clouds of the same file, one at a
-time, with the given weights (``--weights``, a ``cart.pt``) or fresh ones (fresh weights time
-the same arithmetic; only the TTSA step count matters). Prints medians. Timings depend on the
-machine and on what else runs on it; nothing here is asserted anywhere.
+warm-up step), from fresh weights; Art-Net twice, with its heads decoding only the commanded
+parts' points (as training does) and every point (as before). Inference: ``--samples``
+clouds of the same file, one at a time, with the given weights (``--weights``, a ``cart.pt``)
+or fresh ones (fresh weights time the same arithmetic; only the TTSA step count matters).
+Prints medians. Timings depend on the machine and on what else runs on it; nothing here is
+asserted anywhere.
 """
 
 from __future__ import annotations
@@ -69,9 +71,12 @@ def main() -> int:
     art_opt = torch.optim.Adam(model.artnet.parameters(), 1e-3)
     part = batch["point_part"].unsqueeze(1) == batch["command_part_id"].unsqueeze(-1)
 
-    def art_step():
+    where = part & batch["command_mask"].unsqueeze(-1)
+
+    def art_step(heads_everywhere: bool = False):
         out = model.artnet(batch["points"], batch["command_target_node"],
-                           part if cfg.artnet.part_input else None)
+                           part if cfg.artnet.part_input else None,
+                           where=None if heads_everywhere else where)
         t = art_loss(out, batch["points"], part, batch["command_mask"],
                      batch["command_joint_type"], batch["command_axis"], batch["command_pivot"],
                      batch["command_motion"])["total"]
@@ -80,7 +85,9 @@ def main() -> int:
         art_opt.step()
 
     n = batch["points"].shape[0]
-    for name, fn in (("segnet", seg_step), ("artnet", art_step)):
+    for name, fn in (("segnet", seg_step), ("artnet (heads on the parts' points, as trained)",
+                                            art_step),
+                     ("artnet (heads on every point)", lambda: art_step(True))):
         med = statistics.median(_time_steps(fn, args.steps))
         print(f"train {name}: {med * 1000:.0f} ms per step of {n} -> {n / med:.1f} samples/s")
 

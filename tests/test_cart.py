@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from baselines.cart.artnet import ArtNet, ArtOutput
@@ -72,6 +73,44 @@ def test_part_input_gives_per_command_features_that_read_the_mask():
     legacy = recipe("tiny").to_dict()
     del legacy["artnet"]["part_input"]
     assert CartConfig.from_dict(legacy).artnet.part_input is False
+
+
+@pytest.mark.parametrize("part_input", [False, True])
+def test_decoding_only_the_commanded_parts_matches_decoding_every_point(part_input):
+    """Training decodes only the points its loss reads: the same outputs there, zero elsewhere,
+    and the same loss and gradients as decoding every point (two commands per cloud, one of
+    them padding, on different parts)."""
+    torch.manual_seed(0)
+    cfg = recipe("tiny").with_overrides({"artnet.part_input": part_input})
+    net = ArtNet(cfg.artnet, K=3)
+    pts = torch.rand(2, 300, 3) - 0.5
+    part = torch.zeros(2, 2, 300, dtype=torch.bool)
+    part[0, 0, :100], part[0, 1, 150:], part[1, 0, 40:90], part[1, 1, 200:260] = (True,) * 4
+    command_mask = torch.tensor([[True, True], [True, False]])
+    where = part & command_mask.unsqueeze(-1)
+    nodes = torch.tensor([[0, 2], [1, 1]])
+    joint_type = torch.tensor([[0, 1], [0, 0]])
+    axis = F.normalize(torch.randn(2, 2, 3), dim=-1)
+    pivot = torch.where(joint_type.unsqueeze(-1) == 0, torch.randn(2, 2, 3) * 0.1,
+                        torch.full((2, 2, 3), float("nan")))
+    motion = torch.randn(2, 2)
+    runs = []
+    for w in (None, where):
+        net.zero_grad()
+        out = net(pts, nodes, part if part_input else None, where=w)
+        loss = art_loss(out, pts, part, command_mask, joint_type, axis, pivot, motion)
+        loss["total"].backward()
+        runs.append((out, loss, [p.grad.clone() for p in net.parameters()]))
+    (full, l_full, g_full), (sel, l_sel, g_sel) = runs
+    for f in ArtOutput.__dataclass_fields__:
+        a, b = getattr(full, f), getattr(sel, f)
+        assert a.shape == b.shape, f
+        assert torch.allclose(a[where], b[where], atol=1e-6), f
+        assert (b[~where] == 0).all(), f
+    for k in l_full:
+        assert torch.allclose(l_full[k], l_sel[k], atol=1e-6), k
+    for a, b in zip(g_full, g_sel, strict=True):
+        assert torch.allclose(a, b, atol=1e-5)
 
 
 def test_cart_model_with_part_input_predicts(tiny_split):

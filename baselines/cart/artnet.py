@@ -1,8 +1,8 @@
 """Art-Net (Cart Sec. 4.2): part-aware command encoding, PointNet++ features, per-point heads.
 
 For a cloud (B, N, 3) and commands (B, C) with target nodes k, Art-Net returns per command and
-per point (every point is decoded; only the commanded part's points are used, see
-:class:`ArtOutput`):
+per point (every point is decoded, or in training only the commanded part's points, the only
+ones its loss reads: :meth:`ArtNet.decode_where`):
 
 - ``type_logit`` (B, C, N): > 0 means prismatic;
 - ``prismatic_axis`` (B, C, N, 3), ``revolute_axis`` (B, C, N, 3): unit vectors;
@@ -93,6 +93,28 @@ class ArtNet(nn.Module):
             self.motion_head(fused).squeeze(-1),
         )
 
+    def decode_where(self, feats: torch.Tensor, target_node: torch.Tensor,
+                     where: torch.Tensor) -> ArtOutput:
+        """:meth:`decode` of :meth:`fuse` ``(feats, target_node)`` at the points ``where``
+        (B, C, N) is true, zero elsewhere: the same values there (the heads act per point),
+        without decoding, or building fused features for, the points no loss reads."""
+        h = self.command_mlp(F.one_hot(target_node.long(), self.K).to(feats.dtype))
+        b, c, n = where.nonzero(as_tuple=True)
+        rows = feats[b, n] if feats.dim() == 3 else feats[b, c, n]
+        out = self.decode(torch.cat([rows, h[b, c]], dim=-1))
+
+        def dense(v: torch.Tensor) -> torch.Tensor:
+            z = v.new_zeros((*where.shape, *v.shape[1:]))
+            return z.index_put((b, c, n), v)
+
+        return ArtOutput(*(dense(getattr(out, f)) for f in ArtOutput.__dataclass_fields__))
+
     def forward(self, points: torch.Tensor, target_node: torch.Tensor,
-                part_mask: torch.Tensor | None = None) -> ArtOutput:
-        return self.decode(self.fuse(self.point_features(points, part_mask), target_node))
+                part_mask: torch.Tensor | None = None,
+                where: torch.Tensor | None = None) -> ArtOutput:
+        """Outputs at every point, or with ``where`` (B, C, N) only there (zero elsewhere;
+        :meth:`decode_where`), as training does with the commanded parts' points."""
+        feats = self.point_features(points, part_mask)
+        if where is not None:
+            return self.decode_where(feats, target_node, where)
+        return self.decode(self.fuse(feats, target_node))

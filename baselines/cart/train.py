@@ -311,7 +311,8 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
         part = command_part_masks(batch, labels).to(device)
         b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
         out = artnet(b["points"], b["command_target_node"],
-                     part if cfg.artnet.part_input else None)
+                     part if cfg.artnet.part_input else None,
+                     where=part & b["command_mask"].unsqueeze(-1))
         return art_loss(out, b["points"], part, b["command_mask"], b["command_joint_type"],
                         b["command_axis"], b["command_pivot"], b["command_motion"],
                         cfg.artnet.axis_loss)

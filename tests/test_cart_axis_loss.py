@@ -1,4 +1,5 @@
-"""Cart's sign-agnostic axis loss, the sign-consistent vote and TTSA's matching motion vote."""
+"""Cart's sign-agnostic axis loss, the sign-consistent and principal-direction votes and TTSA's
+matching motion vote."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from baselines.cart.artnet import ArtOutput
 from baselines.cart.checkpoint import load_cart, save_cart
 from baselines.cart.config import CartConfig, recipe
 from baselines.cart.geometry import foot_on_axis
-from baselines.cart.infer import CartModel, consistent_signs, vote
+from baselines.cart.infer import CartModel, consistent_signs, principal_direction, vote
 from baselines.cart.losses import art_loss
 from baselines.cart.segnet import SegOutput
 from baselines.cart.ttsa import PartJoint, adapt_motion, part_motion
@@ -148,6 +149,36 @@ def test_consistent_signs_handles_spread_votes_and_ties():
     assert consistent_signs(axes).tolist() == [1.0, 1.0, -1.0, 1.0, -1.0]
     tie = torch.tensor([[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])
     assert consistent_signs(tie).tolist() == [1.0, -1.0]  # the first vote's side
+
+
+def test_principal_vote_gives_the_line_of_split_votes_oriented_by_their_mean():
+    # 3 votes +z, 2 votes -z, 1 vote +x: the mean is (1, 0, 1) / 6, 45 deg off the hinge
+    # line; the principal direction of sum u u^T = diag(1, 0, 5) is the z line, on the
+    # mean's side (+z).
+    axes = torch.tensor([[0.0, 0, 1], [0, 0, 1], [0, 0, 1], [0, 0, -1], [0, 0, -1], [1, 0, 0]])
+    assert torch.allclose(principal_direction(axes), torch.tensor([0.0, 0.0, 1.0]), atol=1e-6)
+    assert torch.allclose(principal_direction(-axes), torch.tensor([0.0, 0.0, -1.0]), atol=1e-6)
+    n = len(axes)
+    logits = torch.full((1, 1, n), -30.0)  # revolute
+    motion = torch.full((1, 1, n), 0.4)
+    out = ArtOutput(logits, axes.view(1, 1, n, 3), axes.view(1, 1, n, 3),
+                    torch.zeros(1, 1, n, 3), torch.zeros(1, 1, n), motion)
+    idx, pts = torch.arange(n), torch.zeros(n, 3)
+    _, mean_axis, _, m1, _ = vote(out, 0, idx, pts)
+    _, pc_axis, _, m2, _ = vote(out, 0, idx, pts, axis_vote="principal")
+    assert torch.allclose(mean_axis, torch.tensor([1.0, 0.0, 1.0]) / math.sqrt(2), atol=1e-6)
+    assert torch.allclose(pc_axis, torch.tensor([0.0, 0.0, 1.0]), atol=1e-6)
+    assert float(m1) == float(m2) == pytest.approx(0.4)  # the motion's vote is the same
+    with pytest.raises(ValueError, match="axis_vote must be"):
+        vote(out, 0, idx, pts, axis_vote="median")
+
+
+def test_vote_setting_checked_and_absent_from_older_checkpoints():
+    with pytest.raises(CartbenchError, match="vote.axis must be one of mean, principal"):
+        recipe("tiny").with_overrides({"vote.axis": "median"})
+    legacy = recipe("tiny").to_dict()
+    del legacy["vote"]
+    assert CartConfig.from_dict(legacy).vote.axis == "mean"
 
 
 class _StateFromY(nn.Module):

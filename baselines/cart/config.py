@@ -13,6 +13,8 @@ from cartbench.errors import CartbenchError
 
 #: Art-Net axis-loss variants (see :class:`ArtNetConfig`).
 AXIS_LOSSES = ("signed", "sign_agnostic", "upward")
+#: How the per-point axes of a part are voted into one (see :class:`VoteConfig`).
+AXIS_VOTES = ("mean", "principal")
 #: How the two training stages are scheduled (see :class:`CartConfig`).
 STAGE_SCHEDULES = ("sequential", "concurrent")
 #: What a stored configuration that predates ``artnet.axis_loss`` was trained with.
@@ -73,6 +75,22 @@ class ClusterConfig:
 
 
 @dataclass(frozen=True)
+class VoteConfig:
+    """Inference: how a part's per-point axis predictions become one unit axis.
+    ``"mean"`` (the paper's): their mean, normalised. ``"principal"`` (an option, README.md
+    "Principal-direction axis vote"): the principal direction of the votes (the top
+    eigenvector of their sum of ``u u^T``), oriented to the side of their mean, so votes
+    split between ``u`` and ``-u`` give the line, not a tilted short mean. The motion's vote
+    is the same in both."""
+    axis: str = "mean"
+
+    def __post_init__(self) -> None:
+        if self.axis not in AXIS_VOTES:
+            raise ValueError(f"vote.axis must be one of {', '.join(AXIS_VOTES)}, "
+                             f"got {self.axis!r}")
+
+
+@dataclass(frozen=True)
 class TTSAConfig:
     """Test-time State Adaptation: gradient steps and Adam learning rate on the motion head."""
 
@@ -97,6 +115,7 @@ class CartConfig:
     segnet: SegNetConfig = field(default_factory=SegNetConfig)
     artnet: ArtNetConfig = field(default_factory=ArtNetConfig)
     cluster: ClusterConfig = field(default_factory=ClusterConfig)
+    vote: VoteConfig = field(default_factory=VoteConfig)
     ttsa: TTSAConfig = field(default_factory=TTSAConfig)
     seg_train: StageConfig = field(default_factory=StageConfig)
     art_train: StageConfig = field(default_factory=StageConfig)
@@ -191,6 +210,7 @@ _NESTED = {
     (CartConfig, "segnet"): SegNetConfig,
     (CartConfig, "artnet"): ArtNetConfig,
     (CartConfig, "cluster"): ClusterConfig,
+    (CartConfig, "vote"): VoteConfig,
     (CartConfig, "ttsa"): TTSAConfig,
     (CartConfig, "seg_train"): StageConfig,
     (CartConfig, "art_train"): StageConfig,
@@ -249,5 +269,6 @@ def recipe(name: str) -> CartConfig:
     return RECIPES[name]()
 
 
-__all__ = ["AXIS_LOSSES", "ArtNetConfig", "CartConfig", "ClusterConfig", "LEGACY_AXIS_LOSS",
-           "RECIPES", "SegNetConfig", "StageConfig", "TTSAConfig", "recipe", "replace"]
+__all__ = ["AXIS_LOSSES", "AXIS_VOTES", "ArtNetConfig", "CartConfig", "ClusterConfig",
+           "LEGACY_AXIS_LOSS", "RECIPES", "SegNetConfig", "StageConfig", "TTSAConfig",
+           "VoteConfig", "recipe", "replace"]

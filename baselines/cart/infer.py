@@ -59,8 +59,19 @@ def consistent_signs(axes: torch.Tensor) -> torch.Tensor:
     return s.to(axes.dtype)
 
 
+def principal_direction(axes: torch.Tensor) -> torch.Tensor:
+    """The unit principal direction of votes ``axes`` (M, 3), the top eigenvector of
+    ``sum u u^T``, turned to the side of their mean (kept as it comes when the mean is
+    perpendicular to it)."""
+    _, vecs = torch.linalg.eigh(axes.T.double() @ axes.double())
+    line = vecs[:, -1]
+    if float(line @ axes.double().mean(0)) < 0:
+        line = -line
+    return line.to(axes.dtype)
+
+
 def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor,
-         sign_consistent: bool = False
+         sign_consistent: bool = False, axis_vote: str = "mean"
          ) -> tuple[bool, torch.Tensor, torch.Tensor | None, torch.Tensor, torch.Tensor | None]:
     """Voted (revolute?, unit axis, pivot or None, motion, per-point signs or None) of command
     ``c`` over points ``idx``.
@@ -69,7 +80,9 @@ def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor,
     ``(u, phi)`` and ``(-u, -phi)`` are equally right): each point's axis and motion are
     flipped by :func:`consistent_signs` before averaging, so opposite votes do not cancel; the
     signs (M,) are returned for TTSA. Otherwise votes are averaged as they come (Eq. 5 as
-    written trains them to one orientation) and the signs are None.
+    written trains them to one orientation) and the signs are None. ``axis_vote``
+    ``"principal"`` takes the axis as the votes' :func:`principal_direction` instead of their
+    normalised mean (``cfg.vote.axis``); the motion is voted the same way either way.
     """
     prismatic = bool(torch.sigmoid(out.type_logit[0, c, idx]).mean() > 0.5)
     axes = (out.prismatic_axis if prismatic else out.revolute_axis)[0, c, idx]
@@ -83,7 +96,12 @@ def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor,
     else:
         feet = points[idx] + out.proj_dist[0, c, idx, None] * out.proj_dir[0, c, idx]
         pivot = feet.mean(0)
-    axis = axis / axis.norm().clamp(min=1e-9)
+    if axis_vote == "principal":
+        axis = principal_direction(axes)
+    elif axis_vote == "mean":
+        axis = axis / axis.norm().clamp(min=1e-9)
+    else:
+        raise ValueError(f"axis_vote must be 'mean' or 'principal', got {axis_vote!r}")
     return not prismatic, axis, pivot, motions.mean(), signs
 
 
@@ -129,7 +147,8 @@ class CartModel:
             idx_np = part_idx[c]
             idx = torch.as_tensor(idx_np, device=self.device)
             revolute, axis, pivot, motion, signs = vote(
-                out, c, idx, pts, self.cfg.artnet.axis_loss == "sign_agnostic")
+                out, c, idx, pts, self.cfg.artnet.axis_loss == "sign_agnostic",
+                self.cfg.vote.axis)
             parts.append(PartJoint(idx, revolute, axis, pivot if revolute else axis * 0,
                                    k / (self.K - 1), signs))
             answers.append(CommandAnswer(

@@ -48,6 +48,31 @@ def test_train_writes_a_checkpoint_with_config_K_and_fingerprint(trained, tiny_s
     assert log[0].startswith("step,epoch,art_motion") and len(log) >= 3
 
 
+def test_a_stage_stopped_by_its_cap_is_reported(tiny_split, tmp_path):
+    from baselines.cart.method import StageCapWarning
+
+    capped = json.dumps({"seg_train.steps": 6, "art_train.steps": 6,
+                         "art_train.max_minutes": 1e-5})
+    with pytest.warns(StageCapWarning, match=r"Art-Net stopped at its 1e-05-minute wall-clock "
+                      r"cap after 1 of its 6 planned steps"):
+        rc = main(["train", "--method", "cart", "--data", str(tiny_split["train"]),
+                   "--out", str(tmp_path / "run"), "--set", "recipe=tiny",
+                   "--set", f"overrides={capped}", "--no-progress"])
+    assert rc == 0
+
+
+def test_a_run_within_its_caps_warns_nothing():
+    import warnings
+
+    from baselines.cart.config import recipe
+    from baselines.cart.method import warn_capped_stages
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warn_capped_stages(recipe("tiny"), {"segnet": {"steps": 6, "stopped_by_cap": False},
+                                            "artnet": {"steps": 6, "stopped_by_cap": False}})
+
+
 def test_predict_with_and_without_ttsa(trained, tiny_split, tmp_path):
     data = tiny_split["test_public"]
     motions = {}

@@ -25,6 +25,7 @@ restored are written to ``log.csv`` again, with the time of the resume in ``seco
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,25 @@ _ART_KEYS = ("total", "type", "motion", "prismatic_axis", "revolute_axis", "proj
 _LOG_EVERY = HISTORY_EVERY
 #: Where, in the training folder, each stage keeps its state partway (progress.py).
 PROGRESS_FOLDER = "progress"
+
+
+class StageCapWarning(UserWarning):
+    """A training stage stopped at its wall-clock cap before its planned steps."""
+
+
+def warn_capped_stages(cfg: CartConfig, log: dict) -> None:
+    """Warn, per stage of the training ``log`` that its wall-clock cap stopped, how many of
+    its planned steps it trained: on a slower machine a capped recipe trains fewer steps, and
+    its results fall short of those measured (README.md)."""
+    for key, name, stage in (("segnet", "Seg-Net", cfg.seg_train),
+                             ("artnet", "Art-Net", cfg.art_train)):
+        entry = log.get(key) or {}
+        if entry.get("stopped_by_cap"):
+            warnings.warn(
+                f"cart: {name} stopped at its {stage.max_minutes:g}-minute wall-clock cap after "
+                f"{entry['steps']} of its {stage.steps} planned steps; this machine trains "
+                "fewer steps than the recipe plans, and results fall short of those in "
+                "baselines/cart/README.md", StageCapWarning, stacklevel=3)
 
 
 #: Settings a loaded checkpoint may change: they act only at inference.
@@ -130,6 +150,7 @@ class CartMethod(Predictor):
         self.model = model
         self.meta = {"train_fingerprint": run.train_info.fingerprint,
                      "num_points": int(run.train_info.num_points), "train_log": log}
+        warn_capped_stages(cfg, log)
         run.step, run.epoch = seg_steps + cfg.art_train.steps, run.epochs or 1
 
     def save(self, path: Path) -> None:

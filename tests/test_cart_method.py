@@ -59,6 +59,8 @@ def test_a_stage_stopped_by_its_cap_is_reported(tiny_split, tmp_path):
                    "--out", str(tmp_path / "run"), "--set", "recipe=tiny",
                    "--set", f"overrides={capped}", "--no-progress"])
     assert rc == 0
+    # The final checkpoint says where training stopped: Seg-Net's 6 steps, then Art-Net's 1.
+    assert json.loads((tmp_path / "run" / "final" / "meta.json").read_text())["step"] == 7
 
 
 def test_a_run_within_its_caps_warns_nothing():

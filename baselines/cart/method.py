@@ -151,7 +151,10 @@ class CartMethod(Predictor):
         self.meta = {"train_fingerprint": run.train_info.fingerprint,
                      "num_points": int(run.train_info.num_points), "train_log": log}
         warn_capped_stages(cfg, log)
-        run.step, run.epoch = seg_steps + cfg.art_train.steps, run.epochs or 1
+        # log.csv numbers Art-Net's steps after Seg-Net's planned ones; a capped stage ends
+        # at the steps it reached, not at the planned count.
+        run.step = seg_steps + int(log["artnet"]["steps"])
+        run.epoch = run.epochs or 1
 
     def save(self, path: Path) -> None:
         if self.model is None:

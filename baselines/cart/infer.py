@@ -44,14 +44,19 @@ class CartAnswer:
     manipulated_points: np.ndarray
 
 
+def _principal_line(axes: torch.Tensor) -> torch.Tensor:
+    """The unit top eigenvector (float64, either sign) of ``sum u u^T`` over votes (M, 3)."""
+    _, vecs = torch.linalg.eigh(axes.T.double() @ axes.double())
+    return vecs[:, -1]
+
+
 def consistent_signs(axes: torch.Tensor) -> torch.Tensor:
     """Per-point signs (M,) of +-1 that turn the unit votes ``axes`` (M, 3) to one orientation.
 
     The line is the principal eigenvector of ``sum u u^T`` (sign-blind); each vote is flipped
     to the side of it that the majority of votes lies on (a tie keeps the first vote's side).
     """
-    _, vecs = torch.linalg.eigh(axes.T.double() @ axes.double())
-    dot = axes.double() @ vecs[:, -1]
+    dot = axes.double() @ _principal_line(axes)
     s = torch.where(dot < 0, -1.0, 1.0).double()
     total = float(s.sum())
     if total < 0 or (total == 0 and float(s[0]) < 0):
@@ -63,8 +68,7 @@ def principal_direction(axes: torch.Tensor) -> torch.Tensor:
     """The unit principal direction of votes ``axes`` (M, 3), the top eigenvector of
     ``sum u u^T``, turned to the side of their mean (kept as it comes when the mean is
     perpendicular to it)."""
-    _, vecs = torch.linalg.eigh(axes.T.double() @ axes.double())
-    line = vecs[:, -1]
+    line = _principal_line(axes)
     if float(line @ axes.double().mean(0)) < 0:
         line = -line
     return line.to(axes.dtype)

@@ -11,8 +11,10 @@ is answered twice by the same Art-Net forward pass, votes over the two point set
 category and joint type, and overall: the IoU of the cluster with the true part (%), joint type
 accuracy (%), axis direction error (degrees, sign-agnostic as in the metrics), axis position
 error (D, revolute) and motion error without TTSA (degrees for revolute, D for prismatic,
-sign-aligned with the axis as in the metrics). One torch thread; nothing here is asserted in
-tests.
+sign-aligned with the axis as in the metrics). For a model trained with ``canonical_yaw``,
+Art-Net reads the cloud turned by Seg-Net's yaw estimate (as ``cart`` does), and the error of
+that estimate against the file's ``yaw`` is printed per category (degrees). One torch
+thread; nothing here is asserted in tests.
 """
 
 from __future__ import annotations
@@ -31,8 +33,13 @@ from cartbench.metrics.axis import axis_direction_error_deg, axis_position_error
 from cartbench.metrics.motion import motion_error, sign_alignment
 
 
-def _score(out, c: int, idx: np.ndarray, pts: torch.Tensor, agnostic: bool, cmd) -> dict:
+def _score(out, c: int, idx: np.ndarray, pts: torch.Tensor, agnostic: bool, cmd,
+           back=lambda v: v) -> dict:
+    """Errors of command ``c`` voted over ``idx``; ``back`` turns Art-Net's frame's vectors
+    into the sample frame (identity unless the model canonicalises the yaw)."""
     revolute, axis, pivot, motion, _ = vote(out, c, torch.as_tensor(idx), pts, agnostic)
+    axis = back(axis)
+    pivot = None if pivot is None else back(pivot)
     u = axis.numpy().astype(np.float64)
     g = np.asarray(cmd.axis, np.float64)
     true_rev = cmd.joint_type == "revolute"
@@ -45,7 +52,10 @@ def _score(out, c: int, idx: np.ndarray, pts: torch.Tensor, agnostic: bool, cmd)
     return row
 
 
-def run(weights: str, data: str, samples: int) -> dict[tuple[str, str], dict[str, list]]:
+def run(weights: str, data: str, samples: int
+        ) -> tuple[dict[tuple[str, str], dict[str, list]], dict[str, list[float]]]:
+    """Per (category, joint type) error lists, and per category Seg-Net's yaw errors
+    (degrees; empty unless the model canonicalises the yaw)."""
     model, _ = load_cart(weights)
     model.eval()
     agnostic = model.cfg.artnet.axis_loss == "sign_agnostic"
@@ -53,18 +63,22 @@ def run(weights: str, data: str, samples: int) -> dict[tuple[str, str], dict[str
         raise CartbenchError(f"{weights}: this Art-Net reads the part mask; the oracle "
                              "comparison needs one forward pass for both part sets")
     groups: dict[tuple[str, str], dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    yaw_errors: dict[str, list[float]] = defaultdict(list)
     with open_split(data) as f:
         if not f.has_labels:
             raise CartbenchError(f"{data}: expected a labelled split file")
         for i in np.unique(np.linspace(0, len(f) - 1, samples).astype(int)):
             s = f.sample(int(i), with_after=False)
             pts_np = np.asarray(s.points, np.float32)
-            clusters = model.segment(pts_np)
-            pts = torch.as_tensor(pts_np)
+            clusters, yaw = model.segment_and_yaw(pts_np)
+            pts = model.to_art_frame(torch.as_tensor(pts_np), yaw)
             nodes = torch.tensor([[c.target_node for c in s.commands]])
             with torch.no_grad():
                 out = model.artnet.decode(model.artnet.fuse(
                     model.artnet.point_features(pts[None]), nodes))
+            if yaw is not None:
+                err = (yaw - s.meta["yaw"] + np.pi) % (2 * np.pi) - np.pi
+                yaw_errors[s.category].append(float(np.degrees(abs(err))))
             for c, cmd in enumerate(s.commands):
                 true_idx = np.flatnonzero(s.labels.point_part == cmd.part_id)
                 seg_idx = np.asarray(clusters.part_of_point(pts_np, int(cmd.point_index)))
@@ -72,9 +86,10 @@ def run(weights: str, data: str, samples: int) -> dict[tuple[str, str], dict[str
                 inter = len(np.intersect1d(true_idx, seg_idx))
                 g["iou"].append(100.0 * inter / len(np.union1d(true_idx, seg_idx)))
                 for name, idx in (("seg", seg_idx), ("true", true_idx)):
-                    for k, v in _score(out, c, idx, pts, agnostic, cmd).items():
+                    back = lambda v, y=yaw: model.from_art_frame(v, y)  # noqa: E731
+                    for k, v in _score(out, c, idx, pts, agnostic, cmd, back).items():
                         g[f"{name}_{k}"].append(v)
-    return groups
+    return groups, yaw_errors
 
 
 def main() -> None:
@@ -85,7 +100,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     try:
-        groups = run(args.weights, args.data, args.samples)
+        groups, yaw_errors = run(args.weights, args.data, args.samples)
     except CartbenchError as exc:
         raise SystemExit(f"cart_part_oracle: error: {exc}") from None
     cols = [("iou", "cluster IoU (%)", 1), ("type", "type acc (%)", 100),
@@ -113,6 +128,13 @@ def main() -> None:
                 vals = overall[(jt, f"{w}_{key}" if w else key)]
                 cells.append(f"{scale * np.mean(vals):.3g}" if vals else "-")
         print(" | ".join(cells))
+    if yaw_errors:
+        print("Seg-Net yaw error (deg): category | n | median | mean | < 5 deg (%) | > 45 deg (%)")
+        every = [e for v in yaw_errors.values() for e in v]
+        for cat, errs in [*sorted(yaw_errors.items()), ("all", every)]:
+            e = np.asarray(errs)
+            print(f"{cat} | {len(e)} | {np.median(e):.2f} | {e.mean():.2f} | "
+                  f"{100 * (e < 5).mean():.1f} | {100 * (e > 45).mean():.1f}")
 
 
 if __name__ == "__main__":

@@ -183,12 +183,16 @@ def _fit(module: nn.Module, loss_fn, steps: int, lr: float) -> tuple[dict, dict]
     return first, {k: float(v.detach()) for k, v in loss_fn().items()}
 
 
-def test_segnet_losses_fall_when_overfitting(batch):
+@pytest.mark.parametrize("yaw_head", [False, True])
+def test_segnet_losses_fall_when_overfitting(batch, yaw_head):
     torch.manual_seed(0)
-    net = SegNet(recipe("tiny").segnet)
+    net = SegNet(recipe("tiny").segnet, yaw_head=yaw_head)
     first, last = _fit(net, lambda: seg_loss(net(batch["points"]), batch["point_movable"],
-                                             batch["point_state"], batch["point_offset"]), 30, 5e-3)
-    for k in ("total", "class", "state", "offset", "offset_dir"):
+                                             batch["point_state"], batch["point_offset"],
+                                             batch["yaw"]), 30, 5e-3)
+    terms = ("total", "class", "state", "offset", "offset_dir") + (("yaw",) if yaw_head else ())
+    assert ("yaw" in last) == yaw_head
+    for k in terms:
         assert last[k] < first[k], (k, first[k], last[k])
     assert last["total"] < 0.6 * first["total"]
 

@@ -179,7 +179,8 @@ def test_predict_time_overrides_change_inference_settings_only(trained, tiny_spl
     assert (labels[0.005] > 0).sum() < (labels[0.5] > 0).sum()
     assert (labels[0.5].max(axis=1) <= 1).all()
     with pytest.raises(CartbenchError,
-                       match="only cluster.\\*, vote.\\*, ttsa.\\* settings can change"):
+                       match=r"only cluster\.\*, vote\.\*, yaw_refine\.\*, ttsa\.\* settings "
+                             "can change"):
         predict("cart-no-ttsa", tiny_split["test_public"], tmp_path / "bad.h5",
                 checkpoint=trained, config={"overrides": {"artnet.head_width": 7}},
                 progress=False)

@@ -21,10 +21,11 @@ class _Stop(Exception):
 
 
 def _cfg(**extra):
-    # SeededReads datasets on both stages, so their draws must resume too.
+    # SeededReads datasets on both stages, so their draws must resume too; the default
+    # recipe's canonical_yaw, so the yaw head and the canonicalising jitter resume as well.
     return recipe("tiny").with_overrides({"seg_train.steps": 7, "art_train.steps": 7,
                                           "seg_train.batch_size": 3, "art_train.batch_size": 3,
-                                          "seg_articulation_prob": 0.5,
+                                          "seg_articulation_prob": 0.5, "canonical_yaw": True,
                                           "art_commands": "all_parts", **extra})
 
 

@@ -86,7 +86,7 @@ def _tiny(**extra):
 def test_concurrent_schedule_trains_art_net_as_in_process_on_ground_truth_parts(tiny_split):
     """The child process runs exactly the in-process Art-Net training on ground-truth parts:
     same initial weights, same batches, same weights at the end."""
-    cfg = _tiny(stage_schedule="concurrent", seg_articulation_prob=0.5)
+    cfg = _tiny(stage_schedule="concurrent", seg_articulation_prob=0.5, canonical_yaw=True)
     seen = []
     model, log = train_cart(tiny_split["train"], cfg, on_step=lambda st, k, v: seen.append(st))
     assert log["stage_schedule"] == "concurrent" and log["mask_seconds"] == 0.0

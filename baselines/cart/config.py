@@ -90,6 +90,23 @@ class VoteConfig:
                              f"got {self.axis!r}")
 
 
+#: How Seg-Net's yaw estimate is refined (see :class:`YawRefineConfig`).
+YAW_REFINES = ("planes", "none")
+
+
+@dataclass(frozen=True)
+class YawRefineConfig:
+    """Inference with ``canonical_yaw``: ``"planes"`` snaps Seg-Net's yaw estimate to the
+    nearest quarter turn of the cloud's dominant vertical-plane direction (``yaw.py``);
+    ``"none"`` takes Seg-Net's estimate as it is."""
+    method: str = "planes"
+
+    def __post_init__(self) -> None:
+        if self.method not in YAW_REFINES:
+            raise ValueError(f"yaw_refine.method must be one of {', '.join(YAW_REFINES)}, "
+                             f"got {self.method!r}")
+
+
 @dataclass(frozen=True)
 class TTSAConfig:
     """Test-time State Adaptation: gradient steps and Adam learning rate on the motion head."""
@@ -116,6 +133,7 @@ class CartConfig:
     artnet: ArtNetConfig = field(default_factory=ArtNetConfig)
     cluster: ClusterConfig = field(default_factory=ClusterConfig)
     vote: VoteConfig = field(default_factory=VoteConfig)
+    yaw_refine: YawRefineConfig = field(default_factory=YawRefineConfig)
     ttsa: TTSAConfig = field(default_factory=TTSAConfig)
     seg_train: StageConfig = field(default_factory=StageConfig)
     art_train: StageConfig = field(default_factory=StageConfig)
@@ -129,6 +147,16 @@ class CartConfig:
     #: Seg-Net articulation augmentation: the probability that each movable part of a training
     #: cloud is moved rigidly to a random state (``articulate.py``; 0 = the file's clouds only).
     seg_articulation_prob: float = 0.0
+    #: Yaw canonicalisation (README.md "Art-Net in an estimated canonical frame"): Seg-Net gets a
+    #: head that votes the cloud's yaw (trained on the training file's ``yaw``), and Art-Net
+    #: works in the object frame that yaw gives (trained on the true yaw turned by a uniform
+    #: jitter of at most ``canonical_jitter_deg`` degrees, tested on Seg-Net's estimate refined
+    #: as ``yaw_refine`` says); answers are turned back to the sample frame. The yaw head reads
+    #: the U-Net's features detached, so it does not change what Seg-Net learns. False (what
+    #: older checkpoints mean): the paper's Art-Net on the sample frame, with the random yaw
+    #: augmentation.
+    canonical_yaw: bool = False
+    canonical_jitter_deg: float = 10.0
     #: ``"sequential"``: Seg-Net, then Art-Net on the frozen Seg-Net's clusters (the paper's
     #: order). ``"concurrent"``: both stages at once in two processes (``concurrent.py``), each
     #: with half the torch threads, Art-Net on the ground-truth part masks (Seg-Net is not
@@ -146,6 +174,9 @@ class CartConfig:
         if self.stage_schedule not in STAGE_SCHEDULES:
             raise ValueError(f"stage_schedule must be one of {', '.join(STAGE_SCHEDULES)}, "
                              f"got {self.stage_schedule!r}")
+        if not 0.0 <= float(self.canonical_jitter_deg) <= 180.0:
+            raise ValueError(f"canonical_jitter_deg must be in [0, 180] degrees, got "
+                             f"{self.canonical_jitter_deg!r}")
         if not 0.0 <= float(self.seg_articulation_prob) <= 1.0:
             raise ValueError(f"seg_articulation_prob must be in [0, 1], got "
                              f"{self.seg_articulation_prob!r}")
@@ -211,6 +242,7 @@ _NESTED = {
     (CartConfig, "artnet"): ArtNetConfig,
     (CartConfig, "cluster"): ClusterConfig,
     (CartConfig, "vote"): VoteConfig,
+    (CartConfig, "yaw_refine"): YawRefineConfig,
     (CartConfig, "ttsa"): TTSAConfig,
     (CartConfig, "seg_train"): StageConfig,
     (CartConfig, "art_train"): StageConfig,
@@ -226,6 +258,7 @@ def _default() -> CartConfig:
         seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=27.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
         stage_schedule="concurrent",
+        canonical_yaw=True,
         recipe="default",
     )
 
@@ -242,6 +275,7 @@ def _paper() -> CartConfig:
             command_width=128, head_width=128),
         seg_train=StageConfig(steps=60000, batch_size=16, lr=1e-3),
         art_train=StageConfig(steps=60000, batch_size=16, lr=1e-3),
+        canonical_yaw=True,
         recipe="paper",
     )
 
@@ -269,6 +303,6 @@ def recipe(name: str) -> CartConfig:
     return RECIPES[name]()
 
 
-__all__ = ["AXIS_LOSSES", "AXIS_VOTES", "ArtNetConfig", "CartConfig", "ClusterConfig",
-           "LEGACY_AXIS_LOSS", "RECIPES", "SegNetConfig", "StageConfig", "TTSAConfig",
-           "VoteConfig", "recipe", "replace"]
+__all__ = ["AXIS_LOSSES", "AXIS_VOTES", "YAW_REFINES", "ArtNetConfig", "CartConfig",
+           "ClusterConfig", "LEGACY_AXIS_LOSS", "RECIPES", "SegNetConfig", "StageConfig",
+           "TTSAConfig", "VoteConfig", "YawRefineConfig", "recipe", "replace"]

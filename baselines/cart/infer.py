@@ -6,7 +6,9 @@ a part label per point (0 static, 1..M), a confidence per part and, per command,
 joint type, unit axis, pivot (revolute) and signed motion. Per-point predictions are averaged
 over the part's points and directions normalised afterwards; with the sign-agnostic axis loss
 (``cfg.artnet.axis_loss``) each point's axis and motion are first flipped to the dominant
-orientation (:func:`consistent_signs`).
+orientation (:func:`consistent_signs`). With ``cfg.canonical_yaw`` Seg-Net also votes the
+cloud's yaw; Art-Net, its votes and TTSA then work on the cloud turned into that estimated
+object frame, and the axes, pivots and moved points are turned back into the sample frame.
 """
 
 from __future__ import annotations
@@ -19,9 +21,10 @@ import torch
 from baselines.cart.artnet import ArtNet, ArtOutput
 from baselines.cart.clustering import Clusters, cluster_parts
 from baselines.cart.config import CartConfig
-from baselines.cart.geometry import move_points
+from baselines.cart.geometry import move_points, rotate_z
 from baselines.cart.segnet import SegNet
 from baselines.cart.ttsa import PartJoint, adapt_motion
+from baselines.cart.yaw import refine_yaw
 
 
 @dataclass
@@ -42,6 +45,8 @@ class CartAnswer:
     part_state: dict[int, float]
     commands: list[CommandAnswer]
     manipulated_points: np.ndarray
+    #: Seg-Net's estimate of the sample's yaw (rad) with ``cfg.canonical_yaw``, else None.
+    yaw: float | None = None
 
 
 def _principal_line(axes: torch.Tensor) -> torch.Tensor:
@@ -113,7 +118,7 @@ class CartModel:
     def __init__(self, cfg: CartConfig, K: int, segnet: SegNet | None = None,
                  artnet: ArtNet | None = None, device: str = "cpu") -> None:
         self.cfg, self.K, self.device = cfg, int(K), device
-        self.segnet = (segnet or SegNet(cfg.segnet)).to(device)
+        self.segnet = (segnet or SegNet(cfg.segnet, yaw_head=cfg.canonical_yaw)).to(device)
         self.artnet = (artnet or ArtNet(cfg.artnet, K)).to(device)
 
     def eval(self) -> CartModel:
@@ -122,21 +127,47 @@ class CartModel:
         return self
 
     @torch.no_grad()
-    def segment(self, points: np.ndarray) -> Clusters:
+    def segment_and_yaw(self, points: np.ndarray) -> tuple[Clusters, float | None]:
+        """Seg-Net's part clusters of one cloud (N, 3) and, with ``cfg.canonical_yaw``, its
+        voted yaw (rad; None otherwise), from one forward pass, refined as
+        ``cfg.yaw_refine`` says (:func:`baselines.cart.yaw.refine_yaw`)."""
         out = self.segnet(torch.as_tensor(points, dtype=torch.float32,
                                           device=self.device).unsqueeze(0))
-        return cluster_parts(np.asarray(points, np.float64),
-                             out.movable_prob[0].cpu().numpy(), out.offset[0].cpu().numpy(),
-                             out.state[0].cpu().numpy(), self.cfg.cluster.radius,
-                             self.cfg.cluster.min_points)
+        prob = out.movable_prob[0].cpu().numpy()
+        clusters = cluster_parts(np.asarray(points, np.float64), prob,
+                                 out.offset[0].cpu().numpy(), out.state[0].cpu().numpy(),
+                                 self.cfg.cluster.radius, self.cfg.cluster.min_points)
+        if out.yaw is None:
+            return clusters, None
+        yaw = float(out.yaw[0])
+        if self.cfg.yaw_refine.method == "planes":
+            yaw = refine_yaw(points, prob, yaw)
+        return clusters, yaw
+
+    def segment(self, points: np.ndarray) -> Clusters:
+        return self.segment_and_yaw(points)[0]
+
+    def to_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:
+        """Vectors or points (..., 3) of the sample frame in Art-Net's frame: turned by
+        ``-yaw`` about +z into the estimated object frame, or unchanged when ``yaw`` is None."""
+        if yaw is None:
+            return v
+        return rotate_z(v.unsqueeze(0), torch.tensor([-yaw], dtype=v.dtype, device=v.device))[0]
+
+    def from_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:
+        """The inverse of :meth:`to_art_frame`."""
+        if yaw is None:
+            return v
+        return rotate_z(v.unsqueeze(0), torch.tensor([yaw], dtype=v.dtype, device=v.device))[0]
 
     def predict(self, points: np.ndarray, commands: list[tuple[int, int]], ttsa: bool = True,
                 ttsa_steps: int | None = None, ttsa_lr: float | None = None) -> CartAnswer:
         """``commands``: (point index, target node k) pairs, all executed together."""
         self.eval()
         pts_np = np.asarray(points, np.float32)
-        clusters = self.segment(pts_np)
-        pts = torch.as_tensor(pts_np, device=self.device)
+        clusters, yaw = self.segment_and_yaw(pts_np)
+        # Art-Net, the votes and TTSA work in Art-Net's frame; answers are turned back below.
+        pts = self.to_art_frame(torch.as_tensor(pts_np, device=self.device), yaw)
         nodes = torch.tensor([[k for _, k in commands]], device=self.device)
         part_idx = [clusters.part_of_point(pts_np, int(pi)) for pi, _ in commands]
         mask = torch.zeros((1, len(commands), len(pts_np)), dtype=torch.bool, device=self.device)
@@ -155,9 +186,12 @@ class CartModel:
                 self.cfg.vote.axis)
             parts.append(PartJoint(idx, revolute, axis, pivot if revolute else axis * 0,
                                    k / (self.K - 1), signs))
+            out_axis = self.from_art_frame(axis, yaw)
+            out_pivot = None if pivot is None else self.from_art_frame(pivot, yaw)
             answers.append(CommandAnswer(
-                "revolute" if revolute else "prismatic", axis.cpu().numpy().astype(np.float64),
-                None if pivot is None else pivot.cpu().numpy().astype(np.float64),
+                "revolute" if revolute else "prismatic",
+                out_axis.cpu().numpy().astype(np.float64),
+                None if out_pivot is None else out_pivot.cpu().numpy().astype(np.float64),
                 float(motion), float(motion), idx_np))
         if ttsa and commands:
             steps = self.cfg.ttsa.steps if ttsa_steps is None else int(ttsa_steps)
@@ -169,12 +203,13 @@ class CartModel:
             for a, m in zip(answers, res.motion, strict=True):
                 a.motion = float(m)
                 a.ttsa_gaps = res.gaps
-        moved = pts.clone()
+        moved = torch.as_tensor(pts_np, device=self.device).clone()
         with torch.no_grad():
             for p, a in zip(parts, answers, strict=True):
-                moved[p.index] = move_points(pts[p.index], p.revolute, p.axis, p.pivot,
-                                             torch.tensor(a.motion, device=self.device))
+                moved[p.index] = self.from_art_frame(
+                    move_points(pts[p.index], p.revolute, p.axis, p.pivot,
+                                torch.tensor(a.motion, device=self.device)), yaw)
         labels = clusters.labels
         conf = {m + 1: float(clusters.confidence[m]) for m in range(clusters.num_parts)}
         state = {m + 1: float(clusters.state[m]) for m in range(clusters.num_parts)}
-        return CartAnswer(labels, conf, state, answers, moved.cpu().numpy())
+        return CartAnswer(labels, conf, state, answers, moved.cpu().numpy(), yaw)

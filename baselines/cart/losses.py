@@ -25,9 +25,16 @@ def safe_arccos(cos: torch.Tensor) -> torch.Tensor:
     return torch.arccos(cos.clamp(-_COS_CLAMP, _COS_CLAMP))
 
 
+def yaw_loss(yaw_vec: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+    """Mean angle (rad) between the voted ``yaw_vec`` (B, 2) and the true yaw ``yaw`` (B,) rad."""
+    target = torch.stack([torch.cos(yaw), torch.sin(yaw)], -1).to(yaw_vec.dtype)
+    return safe_arccos(F.cosine_similarity(yaw_vec, target, dim=-1, eps=1e-8)).mean()
+
+
 def seg_loss(out: SegOutput, movable: torch.Tensor, state: torch.Tensor,
-             offset: torch.Tensor) -> dict[str, torch.Tensor]:
-    """``movable`` (B, N) {0, 1}, ``state`` (B, N), ``offset`` (B, N, 3) ground truth."""
+             offset: torch.Tensor, yaw: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    """``movable`` (B, N) {0, 1}, ``state`` (B, N), ``offset`` (B, N, 3) ground truth; with
+    ``yaw`` (B,) rad and a Seg-Net yaw head, also the yaw term (:func:`yaw_loss`)."""
     lc = F.cross_entropy(out.logits.reshape(-1, 2), movable.reshape(-1).long())
     m = movable.reshape(-1) > 0
     if m.any():
@@ -37,8 +44,12 @@ def seg_loss(out: SegOutput, movable: torch.Tensor, state: torch.Tensor,
         lo_dir = -F.cosine_similarity(po, go, dim=-1, eps=1e-8).mean()
     else:
         ls = lo_dist = lo_dir = out.state.sum() * 0
-    return {"total": lc + ls + lo_dist + lo_dir, "class": lc, "state": ls,
-            "offset": lo_dist, "offset_dir": lo_dir}
+    terms = {"total": lc + ls + lo_dist + lo_dir, "class": lc, "state": ls,
+             "offset": lo_dist, "offset_dir": lo_dir}
+    if yaw is not None and out.yaw_vec is not None:
+        terms["yaw"] = yaw_loss(out.yaw_vec, yaw)
+        terms["total"] = terms["total"] + terms["yaw"]
+    return terms
 
 
 def orientation_sign(pred_axis: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:

@@ -8,7 +8,8 @@ the ``ttsa`` setting. Settings (``--set KEY=VALUE``):
   scale, ``--device cuda``) or ``"tiny"`` (smoke tests);
 - ``overrides``: dotted :class:`~baselines.cart.config.CartConfig` overrides, e.g.
   ``{"seg_train.steps": 200, "cluster.radius": 0.04}``; with a checkpoint (``predict``) only
-  the inference-time ``cluster.*``, ``vote.*`` and ``ttsa.*`` may differ from the checkpoint's;
+  the inference-time ``cluster.*``, ``vote.*``, ``yaw_refine.*`` and ``ttsa.*`` may differ from
+  the checkpoint's;
 - ``ttsa``: adapt the motion head at test time; ``ttsa_steps``, ``ttsa_lr``: None = the
   recipe's values;
 - ``progress_every``: optimiser steps between two saves of a training stage's state.
@@ -69,14 +70,14 @@ def warn_capped_stages(cfg: CartConfig, log: dict) -> None:
 
 
 #: Settings a loaded checkpoint may change: they act only at inference.
-INFERENCE_PREFIXES = ("cluster.", "vote.", "ttsa.")
+INFERENCE_PREFIXES = ("cluster.", "vote.", "yaw_refine.", "ttsa.")
 
 
 def inference_overrides(cfg: CartConfig, overrides: dict, where: str) -> CartConfig:
     """``cfg`` (a checkpoint's) with the inference-time ``overrides`` (``cluster.*``,
-    ``vote.*``, ``ttsa.*``) applied. Any other override must agree with the checkpoint (the
-    networks and their training are fixed by it; the training run's own overrides are passed
-    back here)."""
+    ``vote.*``, ``yaw_refine.*``, ``ttsa.*``) applied. Any other override must agree with the
+    checkpoint (the networks and their training are fixed by it; the training run's own
+    overrides are passed back here)."""
     live = {k: v for k, v in overrides.items() if k.startswith(INFERENCE_PREFIXES)}
     allowed = ", ".join(p + "*" for p in INFERENCE_PREFIXES)
     for key, value in overrides.items():

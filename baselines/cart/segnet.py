@@ -5,7 +5,10 @@ points; each point's feature is its voxel's U-Net feature concatenated with its 
 outputs are differentiable in the point coordinates (TTSA back-propagates through them).
 Outputs per point: ``logits`` (B, N, 2) static/movable, ``state`` (B, N) normalised articulation
 state of the point's part (meaningful on movable points), ``offset`` (B, N, 3) vector to the
-centroid of its part (D).
+centroid of its part (D). With ``yaw_head`` (``CartConfig.canonical_yaw``) also ``yaw_vec``
+(B, 2): the mean over the cloud's points of a per-point vote for ``(cos, sin)`` of the sample's
+yaw (the turn about +z from the object frame, whose front faces -x, to the sample frame), read
+from the trunk's features detached, so the yaw term trains the head alone.
 """
 
 from __future__ import annotations
@@ -24,10 +27,18 @@ class SegOutput:
     logits: torch.Tensor
     state: torch.Tensor
     offset: torch.Tensor
+    yaw_vec: torch.Tensor | None = None
 
     @property
     def movable_prob(self) -> torch.Tensor:
         return torch.softmax(self.logits, dim=-1)[..., 1]
+
+    @property
+    def yaw(self) -> torch.Tensor | None:
+        """(B,) the voted yaw in rad, (-pi, pi]; None without the yaw head."""
+        if self.yaw_vec is None:
+            return None
+        return torch.atan2(self.yaw_vec[..., 1], self.yaw_vec[..., 0])
 
 
 def _head(c_in: int, width: int, c_out: int) -> nn.Sequential:
@@ -35,7 +46,7 @@ def _head(c_in: int, width: int, c_out: int) -> nn.Sequential:
 
 
 class SegNet(nn.Module):
-    def __init__(self, cfg: SegNetConfig) -> None:
+    def __init__(self, cfg: SegNetConfig, yaw_head: bool = False) -> None:
         super().__init__()
         self.cfg = cfg
         self.unet = SparseUNet(3, cfg.channels, cfg.reps)
@@ -43,6 +54,7 @@ class SegNet(nn.Module):
         self.cls_head = _head(c, cfg.head_width, 2)
         self.state_head = _head(c, cfg.head_width, 1)
         self.offset_head = _head(c, cfg.head_width, 3)
+        self.yaw_head = _head(c, cfg.head_width, 2) if yaw_head else None
 
     def forward(self, points: torch.Tensor) -> SegOutput:
         b, n, _ = points.shape
@@ -55,4 +67,8 @@ class SegNet(nn.Module):
             self.cls_head(pfeat).reshape(b, n, 2),
             self.state_head(pfeat).reshape(b, n),
             self.offset_head(pfeat).reshape(b, n, 3),
+            # Detached: trained through the trunk, the yaw term made every Seg-Net term worse
+            # (README.md "Art-Net in an estimated object frame").
+            None if self.yaw_head is None
+            else self.yaw_head(pfeat.detach()).reshape(b, n, 2).mean(1),
         )

@@ -2,13 +2,15 @@
 
 Data: a ``cartbench-data/1`` split read through :class:`cartbench.data.torch_dataset.CartDataset`
 (sample frame, D, rad). Each training batch is turned by a random yaw about +z (points, offsets,
-axes and pivots alike; ``yaw_augment_deg``). Adam with a cosine decay to 5 % of the learning
-rate over the stage's progress (:mod:`baselines.common.schedule`: the step count, or the clock
-where a stage falls behind its wall-clock cap, so a stage stopped by its cap still ends
-annealed). Art-Net's part masks come from the frozen Seg-Net's clusters,
-computed once before Art-Net trains (the command point's cluster; the ground-truth part where
-the command point fell in no cluster). With ``cfg.art_commands == "all_parts"`` Art-Net also
-trains on every other movable part of a cloud as a command (:class:`AllPartCommands`).
+axes and pivots alike; ``yaw_augment_deg``); with ``cfg.canonical_yaw`` Seg-Net also learns
+the yaw, and Art-Net's batches are turned into the object frame instead (:func:`canonicalise`).
+Adam with a cosine decay to 5 % of the learning rate over the stage's progress
+(:mod:`baselines.common.schedule`: the step count, or the clock where a stage falls behind its
+wall-clock cap, so a stage stopped by its cap still ends annealed). Art-Net's part masks come
+from the frozen Seg-Net's clusters, computed once before Art-Net trains (the command point's
+cluster; the ground-truth part where the command point fell in no cluster). With
+``cfg.art_commands == "all_parts"`` Art-Net also trains on every other movable part of a cloud
+as a command (:class:`AllPartCommands`).
 Everything is seeded from ``cfg.seed``.
 """
 
@@ -103,17 +105,36 @@ class BatchStream:
         return collate([self.ds[i] for i in idx])
 
 
+def turn(batch: dict, angle: torch.Tensor) -> dict:
+    """``batch`` with sample ``i`` turned by ``angle[i]`` rad about +z: points, offsets, axes and
+    pivots, and the sample's ``yaw`` (object frame to sample frame) raised by the same angle."""
+    out = dict(batch)
+    for key in ("points", "point_offset", "command_axis", "command_pivot"):
+        if key in out:
+            out[key] = rotate_z(out[key], angle)
+    if "yaw" in out:
+        out["yaw"] = out["yaw"] + angle
+    return out
+
+
 def augment(batch: dict, rng: np.random.Generator, max_deg: float) -> dict:
     """Turn every sample of ``batch`` by its own random yaw in [-max_deg, max_deg] about +z."""
     if max_deg <= 0:
         return batch
     b = batch["points"].shape[0]
-    ang = torch.from_numpy(rng.uniform(-1, 1, b) * math.radians(max_deg)).float()
-    out = dict(batch)
-    for key in ("points", "point_offset", "command_axis", "command_pivot"):
-        if key in out:
-            out[key] = rotate_z(out[key], ang)
-    return out
+    return turn(batch, torch.from_numpy(rng.uniform(-1, 1, b) * math.radians(max_deg)).float())
+
+
+def canonicalise(batch: dict, rng: np.random.Generator, jitter_deg: float) -> dict:
+    """Turn every sample of ``batch`` into its object frame (front -x, z up) by minus its
+    ``yaw``, up to a uniform jitter in [-jitter_deg, jitter_deg] (so that Art-Net learns to
+    bear the error of an estimated yaw)."""
+    if "yaw" not in batch:
+        raise CartbenchError("canonical_yaw training needs each sample's yaw, but the batch "
+                             "has none (expected a labelled split file with samples/yaw)")
+    b = batch["points"].shape[0]
+    jitter = torch.from_numpy(rng.uniform(-1, 1, b) * math.radians(jitter_deg)).float()
+    return turn(batch, -batch["yaw"] + jitter)
 
 
 def _to(batch: dict, device: str) -> dict:
@@ -221,7 +242,7 @@ def train_segnet(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str =
     def step(batch: dict) -> dict[str, torch.Tensor]:
         b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
         return seg_loss(segnet(b["points"]), b["point_movable"], b["point_state"],
-                        b["point_offset"])
+                        b["point_offset"], b.get("yaw") if cfg.canonical_yaw else None)
 
     return _stage_loop("segnet", cfg.seg_train, segnet, ds, cfg.seed, rng, step, on_step,
                        progress)
@@ -309,7 +330,10 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
 
     def step(batch: dict) -> dict[str, torch.Tensor]:
         part = command_part_masks(batch, labels).to(device)
-        b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
+        if cfg.canonical_yaw:
+            b = _to(canonicalise(batch, rng, cfg.canonical_jitter_deg), device)
+        else:
+            b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
         out = artnet(b["points"], b["command_target_node"],
                      part if cfg.artnet.part_input else None,
                      where=part & b["command_mask"].unsqueeze(-1))

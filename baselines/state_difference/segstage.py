@@ -67,7 +67,8 @@ def segment(segnet: SegNet, points: np.ndarray, cluster: ClusterConfig,
 def load_segnet_weights(path: str | Path, expected: SegNetConfig | None = None) -> dict:
     """The Seg-Net state dict of a checkpoint (or training folder) of one of these baselines
     or of ``cart`` / ``cart-no-ttsa`` (their ``cart.pt``; a Cart run checkpointed after its
-    Seg-Net stage is enough).
+    Seg-Net stage is enough; a Cart Seg-Net's yaw head is left out: it reads the trunk's
+    features detached, so the rest is the same Seg-Net).
 
     ``expected``: the Seg-Net configuration the weights must have been trained with; a Cart
     checkpoint records its own, and one that differs (say, another voxel size, which the
@@ -98,4 +99,5 @@ def _cart_segnet_weights(cart_file: Path, expected: SegNetConfig | None) -> dict
             raise CartbenchError(
                 f"{cart_file}: expected a Seg-Net trained with {expected}, but this Cart "
                 f"checkpoint's Seg-Net has {stored_cfg}; share a Seg-Net of the same recipe")
-    return weights
+    # Cart's yaw head (canonical_yaw) reads the trunk detached and is Cart's alone.
+    return {k: v for k, v in weights.items() if not k.startswith("yaw_head.")}

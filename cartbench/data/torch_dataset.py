@@ -5,7 +5,9 @@ Each item is a dict of tensors (sample frame, lengths in D, angles in rad):
 - ``points`` (N, 3) float32; ``after_points`` (N, 3) when the file has them and
   ``with_after=True`` (pair-input methods only);
 - labels when the file has them: ``point_part`` (N,) int64, ``point_movable`` (N,) int64,
-  ``point_state`` (N,) float32 (-1 on static points), ``point_offset`` (N, 3) float32;
+  ``point_state`` (N,) float32 (-1 on static points), ``point_offset`` (N, 3) float32, and
+  ``yaw`` () float32 (rad: the turn about +z from the object frame to the sample frame; a
+  training label for methods that canonicalise, never an input at test time);
 - commands, padded to ``C`` = the most commands of any item in a batch:
   ``command_point_index`` (C,) int64, ``command_target_node`` (C,) int64,
   ``command_target_state`` (C,) float32, ``command_mask`` (C,) bool, and with labels
@@ -113,6 +115,8 @@ class CartDataset(Dataset):
             item["command_motion"] = torch.tensor(
                 [c.motion for c in s.commands], dtype=torch.float32
             )
+            if "yaw" in s.meta:
+                item["yaw"] = torch.tensor(float(s.meta["yaw"]), dtype=torch.float32)
         return item
 
     def __getstate__(self) -> dict:

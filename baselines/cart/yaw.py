@@ -1,0 +1,76 @@
+"""Refining Seg-Net's yaw estimate by the cloud's vertical planes (``canonical_yaw``).
+
+Seg-Net's yaw head (``segnet.py``) votes the sample's yaw, the turn about +z from the object
+frame (front -x, z up) to the sample frame, to within several degrees. The built-in objects,
+like most articulated furniture, are boxes whose static body has faces along the object
+frame's axes, so the horizontal normals of their flat, static points point along the object's
+axes. :func:`refine_yaw` finds that direction up to a quarter turn, the peak of a von Mises
+kernel density over ``4 * azimuth`` of those normals, and takes the one of its four turns
+nearest to Seg-Net's estimate. A cloud with too few such points keeps Seg-Net's estimate.
+Angles in rad; points in D, sample frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+#: Peak search grid over a quarter turn (rad).
+_GRID = np.linspace(-np.pi / 4, np.pi / 4, 361)[:-1]
+
+
+@dataclass(frozen=True)
+class PlaneNormals:
+    """Unit normals (N, 3) by local PCA over ``k`` neighbours, and each point's surface
+    variation (smallest eigenvalue over the sum; 0 on a perfect plane)."""
+
+    normal: np.ndarray
+    variation: np.ndarray
+
+
+def plane_normals(points: np.ndarray, k: int) -> PlaneNormals:
+    p = np.asarray(points, np.float64)
+    _, nn = cKDTree(p).query(p, min(k, len(p)))
+    q = p[nn] - p[nn].mean(1, keepdims=True)
+    w, v = np.linalg.eigh(np.einsum("nki,nkj->nij", q, q))
+    return PlaneNormals(v[:, :, 0], w[:, 0] / np.clip(w.sum(1), 1e-12, None))
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Angles (rad) wrapped into [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def quarter_turn_direction(azimuth: np.ndarray, kappa: float) -> float:
+    """The mode (rad, in [-pi/4, pi/4)) of directions ``azimuth`` (M,) taken modulo a
+    quarter turn: the peak of ``sum exp(kappa (cos 4 (a - g) - 1))`` over a 0.25-degree grid."""
+    score = np.exp(kappa * (np.cos(4 * (azimuth[None] - _GRID[:, None])) - 1)).sum(1)
+    return float(_GRID[int(np.argmax(score))])
+
+
+def refine_yaw(points: np.ndarray, movable_prob: np.ndarray, coarse_yaw: float, *,
+               neighbours: int = 16, min_horizontal: float = 0.9, max_variation: float = 0.05,
+               min_points: int = 20, kappa: float = 40.0) -> float:
+    """Seg-Net's ``coarse_yaw`` (rad) snapped to the nearest quarter turn of the dominant
+    vertical-plane direction of the cloud ``points`` (N, 3).
+
+    The planes are read from points whose normal is horizontal (its xy part at least
+    ``min_horizontal`` long) and whose surface variation is at most ``max_variation``, and of
+    those the static ones (``movable_prob`` < 0.5: open doors and lids turn their faces away
+    from the body's axes); all such points when fewer than ``min_points`` are static;
+    ``coarse_yaw`` unchanged when fewer than ``min_points`` are flat and vertical at all.
+    """
+    pn = plane_normals(points, neighbours)
+    flat = (np.hypot(pn.normal[:, 0], pn.normal[:, 1]) >= min_horizontal) & (
+        pn.variation <= max_variation)
+    if flat.sum() < min_points:
+        return float(coarse_yaw)
+    use = flat & (np.asarray(movable_prob) < 0.5)
+    if use.sum() < min_points:
+        use = flat
+    azimuth = np.arctan2(pn.normal[use, 1], pn.normal[use, 0])
+    base = quarter_turn_direction(azimuth, kappa)
+    turns = base + np.arange(-4, 5) * (np.pi / 2)
+    return float(wrap_angle(turns[int(np.argmin(np.abs(wrap_angle(turns - coarse_yaw))))]))

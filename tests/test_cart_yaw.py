@@ -1,0 +1,84 @@
+"""Refining Seg-Net's yaw by the cloud's vertical planes (``baselines/cart/yaw.py``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from baselines.cart.yaw import plane_normals, quarter_turn_direction, refine_yaw, wrap_angle
+
+GRID_STEP = math.radians(0.25)
+
+
+def _face(rng, centre, u, v, n):
+    """``n`` points on the rectangle ``centre + a u + b v``, a, b in [-1, 1]."""
+    a, b = rng.uniform(-1, 1, (2, n, 1))
+    return centre + a * u + b * v
+
+
+def _turn(points, yaw):
+    c, s = math.cos(yaw), math.sin(yaw)
+    return points @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]).T
+
+
+def _box(rng, n=300):
+    """The front (-x) and left (-y) faces and the top of a box 0.4 x 0.3 x 0.5, object frame."""
+    x, y, z = np.eye(3)
+    return np.concatenate([
+        _face(rng, -0.2 * x, 0.15 * y, 0.25 * z, n),
+        _face(rng, -0.15 * y, 0.2 * x, 0.25 * z, n),
+        _face(rng, 0.25 * z, 0.2 * x, 0.15 * y, n // 2),
+    ])
+
+
+def test_quarter_turn_direction_is_the_mode_modulo_ninety_degrees():
+    base = 0.1
+    az = np.array([base, base + math.pi / 2, base - math.pi, base - math.pi / 2, -0.6])
+    assert quarter_turn_direction(az, 40.0) == pytest.approx(base, abs=GRID_STEP)
+    assert float(wrap_angle(3 * math.pi / 2)) == pytest.approx(-math.pi / 2)
+
+
+def test_plane_normals_of_a_plane_are_its_normal_with_no_variation():
+    rng = np.random.default_rng(0)
+    pts = _face(rng, np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), 200)
+    pn = plane_normals(pts, 16)
+    assert np.allclose(np.abs(pn.normal[:, 2]), 1.0) and np.allclose(pn.variation, 0, atol=1e-12)
+
+
+@pytest.mark.parametrize("yaw", [0.3, -2.5])
+def test_refine_snaps_a_coarse_estimate_to_the_boxs_faces(yaw):
+    rng = np.random.default_rng(1)
+    pts = _turn(_box(rng), yaw)
+    static = np.zeros(len(pts))
+    for off in (-0.6, 0.2, 0.7):  # within 45 degrees: the box's own yaw
+        got = refine_yaw(pts, static, yaw + off)
+        assert float(wrap_angle(got - yaw)) == pytest.approx(0.0, abs=GRID_STEP)
+    # more than 45 degrees off: the nearest quarter turn, not the true yaw
+    got = refine_yaw(pts, static, yaw + math.radians(60))
+    assert float(wrap_angle(got - yaw)) == pytest.approx(math.pi / 2, abs=GRID_STEP)
+
+
+def test_refine_reads_only_static_points_when_enough_are_static():
+    rng = np.random.default_rng(2)
+    yaw = 0.3
+    body = _box(rng, 200)
+    door_dir = math.radians(37.0)  # an open door's faces: not along the body's axes
+    u = np.array([math.cos(door_dir), math.sin(door_dir), 0.0])
+    door = _face(rng, np.array([-0.4, -0.2, 0.0]), 0.15 * u, np.array([0, 0, 0.25]), 1500)
+    pts = _turn(np.concatenate([body, door]), yaw)
+    prob = np.r_[np.zeros(len(body)), np.ones(len(door))]
+    assert float(wrap_angle(refine_yaw(pts, prob, yaw + 0.1) - yaw)) == pytest.approx(
+        0.0, abs=GRID_STEP)
+    # counted as static, the larger door wins: its faces are 37 degrees from the body's
+    off = float(wrap_angle(refine_yaw(pts, np.zeros(len(pts)), yaw + 0.1) - yaw))
+    assert off == pytest.approx(math.radians(37.0), abs=2 * GRID_STEP)
+
+
+def test_refine_keeps_the_coarse_estimate_without_vertical_planes():
+    rng = np.random.default_rng(3)
+    blob = rng.normal(size=(500, 3)) * 0.2  # no planes at all
+    assert refine_yaw(blob, np.zeros(500), 1.234) == 1.234
+    top = _face(rng, np.zeros(3), np.array([0.2, 0, 0]), np.array([0, 0.2, 0]), 300)
+    assert refine_yaw(top, np.zeros(300), -0.5) == -0.5  # a horizontal plane only

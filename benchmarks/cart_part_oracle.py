@@ -27,6 +27,7 @@ import torch
 
 from baselines.cart.checkpoint import load_cart
 from baselines.cart.infer import vote
+from baselines.cart.yaw import wrap_angle
 from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 from cartbench.metrics.axis import axis_direction_error_deg, axis_position_error
@@ -77,7 +78,7 @@ def run(weights: str, data: str, samples: int
                 out = model.artnet.decode(model.artnet.fuse(
                     model.artnet.point_features(pts[None]), nodes))
             if yaw is not None:
-                err = (yaw - s.meta["yaw"] + np.pi) % (2 * np.pi) - np.pi
+                err = wrap_angle(yaw - s.meta["yaw"])
                 yaw_errors[s.category].append(float(np.degrees(abs(err))))
             for c, cmd in enumerate(s.commands):
                 true_idx = np.flatnonzero(s.labels.point_part == cmd.part_id)

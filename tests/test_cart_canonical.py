@@ -94,6 +94,19 @@ def test_canonicalise_turns_batches_into_the_object_frame(tiny_split):
         canonicalise(without, np.random.default_rng(0), 10.0)
 
 
+def test_segnet_training_with_canonical_yaw_refuses_batches_without_a_yaw(tiny_split):
+    from baselines.cart.train import train_segnet
+
+    class NoYaw(CartDataset):
+        def __getitem__(self, i):
+            return {k: v for k, v in super().__getitem__(i).items() if k != "yaw"}
+
+    cfg = recipe("tiny").with_overrides({"canonical_yaw": True, "seg_train.steps": 1})
+    net = SegNet(cfg.segnet, yaw_head=True)
+    with pytest.raises(CartbenchError, match="needs each sample's yaw"):
+        train_segnet(net, NoYaw(tiny_split["train"]), cfg)
+
+
 def _pair() -> tuple[CartModel, CartModel]:
     """A canonicalising model and a plain one with the same Art-Net and Seg-Net weights."""
     torch.manual_seed(0)

@@ -114,6 +114,11 @@ def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor,
     return not prismatic, axis, pivot, motions.mean(), signs
 
 
+def _turned(v: torch.Tensor, angle: float) -> torch.Tensor:
+    """Vectors or points (..., 3) turned by ``angle`` rad about +z."""
+    return rotate_z(v.unsqueeze(0), torch.tensor([angle], dtype=v.dtype, device=v.device))[0]
+
+
 class CartModel:
     def __init__(self, cfg: CartConfig, K: int, segnet: SegNet | None = None,
                  artnet: ArtNet | None = None, device: str = "cpu") -> None:
@@ -144,21 +149,14 @@ class CartModel:
             yaw = refine_yaw(points, prob, yaw)
         return clusters, yaw
 
-    def segment(self, points: np.ndarray) -> Clusters:
-        return self.segment_and_yaw(points)[0]
-
     def to_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:
         """Vectors or points (..., 3) of the sample frame in Art-Net's frame: turned by
         ``-yaw`` about +z into the estimated object frame, or unchanged when ``yaw`` is None."""
-        if yaw is None:
-            return v
-        return rotate_z(v.unsqueeze(0), torch.tensor([-yaw], dtype=v.dtype, device=v.device))[0]
+        return v if yaw is None else _turned(v, -yaw)
 
     def from_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:
         """The inverse of :meth:`to_art_frame`."""
-        if yaw is None:
-            return v
-        return rotate_z(v.unsqueeze(0), torch.tensor([yaw], dtype=v.dtype, device=v.device))[0]
+        return v if yaw is None else _turned(v, yaw)
 
     def predict(self, points: np.ndarray, commands: list[tuple[int, int]], ttsa: bool = True,
                 ttsa_steps: int | None = None, ttsa_lr: float | None = None) -> CartAnswer:

@@ -125,16 +125,22 @@ def augment(batch: dict, rng: np.random.Generator, max_deg: float) -> dict:
     return turn(batch, torch.from_numpy(rng.uniform(-1, 1, b) * math.radians(max_deg)).float())
 
 
+def batch_yaw(batch: dict) -> torch.Tensor:
+    """The samples' yaw (B,) rad, which ``canonical_yaw`` training needs; a clear error when
+    the batch has none."""
+    if "yaw" not in batch:
+        raise CartbenchError("canonical_yaw training needs each sample's yaw, but the batch "
+                             "has none (expected a labelled split file with samples/yaw)")
+    return batch["yaw"]
+
+
 def canonicalise(batch: dict, rng: np.random.Generator, jitter_deg: float) -> dict:
     """Turn every sample of ``batch`` into its object frame (front -x, z up) by minus its
     ``yaw``, up to a uniform jitter in [-jitter_deg, jitter_deg] (so that Art-Net learns to
     bear the error of an estimated yaw)."""
-    if "yaw" not in batch:
-        raise CartbenchError("canonical_yaw training needs each sample's yaw, but the batch "
-                             "has none (expected a labelled split file with samples/yaw)")
-    b = batch["points"].shape[0]
-    jitter = torch.from_numpy(rng.uniform(-1, 1, b) * math.radians(jitter_deg)).float()
-    return turn(batch, -batch["yaw"] + jitter)
+    yaw = batch_yaw(batch)
+    jitter = torch.from_numpy(rng.uniform(-1, 1, len(yaw)) * math.radians(jitter_deg)).float()
+    return turn(batch, -yaw + jitter)
 
 
 def _to(batch: dict, device: str) -> dict:
@@ -242,7 +248,7 @@ def train_segnet(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str =
     def step(batch: dict) -> dict[str, torch.Tensor]:
         b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
         return seg_loss(segnet(b["points"]), b["point_movable"], b["point_state"],
-                        b["point_offset"], b.get("yaw") if cfg.canonical_yaw else None)
+                        b["point_offset"], batch_yaw(b) if cfg.canonical_yaw else None)
 
     return _stage_loop("segnet", cfg.seg_train, segnet, ds, cfg.seed, rng, step, on_step,
                        progress)

@@ -4,7 +4,7 @@ Seg-Net cluster that holds the command point (what ``cart`` does) and over the t
 Usage::
 
     .venv/bin/python benchmarks/cart_part_oracle.py --weights RUN/final/state/cart.pt \
-        --data out/default/val.h5 [--samples 450]
+        --data out/default/val.h5 [--samples 450] [--yaw true]
 
 For ``--samples`` clouds spread evenly over a labelled split file (sample frame), each command
 is answered twice by the same Art-Net forward pass, votes over the two point sets. Printed per
@@ -13,8 +13,10 @@ accuracy (%), axis direction error (degrees, sign-agnostic as in the metrics), a
 error (D, revolute) and motion error without TTSA (degrees for revolute, D for prismatic,
 sign-aligned with the axis as in the metrics). For a model trained with ``canonical_yaw``,
 Art-Net reads the cloud turned by Seg-Net's yaw estimate (as ``cart`` does), and the error of
-that estimate against the file's ``yaw`` is printed per category (degrees). One torch
-thread; nothing here is asserted in tests.
+that estimate against the file's ``yaw`` is printed per category (degrees). ``--yaw true``
+turns the cloud by the file's own ``yaw`` instead (an oracle frame): the gap to the default
+``--yaw estimate`` is what the yaw estimate costs. One torch thread; nothing here is asserted
+in tests.
 """
 
 from __future__ import annotations
@@ -53,10 +55,11 @@ def _score(out, c: int, idx: np.ndarray, pts: torch.Tensor, agnostic: bool, cmd,
     return row
 
 
-def run(weights: str, data: str, samples: int
+def run(weights: str, data: str, samples: int, yaw_source: str = "estimate"
         ) -> tuple[dict[tuple[str, str], dict[str, list]], dict[str, list[float]]]:
     """Per (category, joint type) error lists, and per category Seg-Net's yaw errors
-    (degrees; empty unless the model canonicalises the yaw)."""
+    (degrees; empty unless the model canonicalises the yaw). ``yaw_source`` "true" turns the
+    cloud by the file's yaw instead of Seg-Net's estimate."""
     model, _ = load_cart(weights)
     model.eval()
     agnostic = model.cfg.artnet.axis_loss == "sign_agnostic"
@@ -72,14 +75,16 @@ def run(weights: str, data: str, samples: int
             s = f.sample(int(i), with_after=False)
             pts_np = np.asarray(s.points, np.float32)
             clusters, yaw = model.segment_and_yaw(pts_np)
+            if yaw is not None:
+                err = wrap_angle(yaw - s.meta["yaw"])
+                yaw_errors[s.category].append(float(np.degrees(abs(err))))
+                if yaw_source == "true":
+                    yaw = float(s.meta["yaw"])
             pts = model.to_art_frame(torch.as_tensor(pts_np), yaw)
             nodes = torch.tensor([[c.target_node for c in s.commands]])
             with torch.no_grad():
                 out = model.artnet.decode(model.artnet.fuse(
                     model.artnet.point_features(pts[None]), nodes))
-            if yaw is not None:
-                err = wrap_angle(yaw - s.meta["yaw"])
-                yaw_errors[s.category].append(float(np.degrees(abs(err))))
             for c, cmd in enumerate(s.commands):
                 true_idx = np.flatnonzero(s.labels.point_part == cmd.part_id)
                 seg_idx = np.asarray(clusters.part_of_point(pts_np, int(cmd.point_index)))
@@ -98,16 +103,22 @@ def main() -> None:
     ap.add_argument("--weights", required=True, help="a cart.pt")
     ap.add_argument("--data", required=True, help="a labelled split file")
     ap.add_argument("--samples", type=int, default=450)
+    ap.add_argument("--yaw", choices=("estimate", "true"), default="estimate",
+                    help="the frame Art-Net reads: Seg-Net's yaw estimate or the file's yaw")
     args = ap.parse_args()
     torch.set_num_threads(1)
     try:
-        groups, yaw_errors = run(args.weights, args.data, args.samples)
+        if args.yaw == "true" and not load_cart(args.weights)[0].cfg.canonical_yaw:
+            raise CartbenchError(f"{args.weights}: --yaw true needs a model trained with "
+                                 "canonical_yaw")
+        groups, yaw_errors = run(args.weights, args.data, args.samples, args.yaw)
     except CartbenchError as exc:
         raise SystemExit(f"cart_part_oracle: error: {exc}") from None
     cols = [("iou", "cluster IoU (%)", 1), ("type", "type acc (%)", 100),
             ("axis", "axis (deg)", 1), ("position", "position (D)", 1),
             ("motion", "motion (deg or D)", 1)]
-    print(f"{args.weights} on {args.data}: seg = Seg-Net cluster, true = true part")
+    print(f"{args.weights} on {args.data} (Art-Net's frame: {args.yaw} yaw): "
+          "seg = Seg-Net cluster, true = true part")
     head = ["column", "n"] + [f"{label} {w}" if key != "iou" else label
                               for key, label, _ in cols for w in (("seg", "true")
                                                                   if key != "iou" else ("",))]

@@ -22,10 +22,14 @@ class _Stop(Exception):
 
 def _cfg(**extra):
     # SeededReads datasets on both stages, so their draws must resume too; the default
-    # recipe's canonical_yaw, so the yaw head and the canonicalising jitter resume as well.
+    # recipe's canonical_yaw and front classifier, so the yaw head, the canonicalising jitter
+    # and the classifier's stage resume as well.
     return recipe("tiny").with_overrides({"seg_train.steps": 7, "art_train.steps": 7,
                                           "seg_train.batch_size": 3, "art_train.batch_size": 3,
                                           "seg_articulation_prob": 0.5, "canonical_yaw": True,
+                                          "quarter_train.steps": 5,
+                                          "quarter_train.batch_size": 3, "quarter.points": 64,
+                                          "yaw_refine.method": "quarter",
                                           "art_commands": "all_parts", **extra})
 
 
@@ -37,8 +41,9 @@ def _stop_at(stage: str, at: int):
 
 
 def _weights(model):
-    return {f"seg.{k}": v for k, v in model.segnet.state_dict().items()} | {
-        f"art.{k}": v for k, v in model.artnet.state_dict().items()}
+    nets = {"seg": model.segnet, "art": model.artnet, "quarter": model.quarter}
+    return {f"{name}.{k}": v for name, net in nets.items() if net is not None
+            for k, v in net.state_dict().items()}
 
 
 def _assert_same(a, b):
@@ -71,7 +76,13 @@ def test_sequential_run_interrupted_in_each_stage_resumes_to_the_same_weights(ti
     folder = tmp_path / "progress"
     with pytest.raises(_Stop):
         train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2,
+                   on_step=_stop_at("quarter", 3))
+    assert StageProgress.in_folder(folder, "quarter", cfg.to_dict()).load()["step"] == 2
+    assert not (folder / "segnet.pt").exists()
+    with pytest.raises(_Stop):
+        train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2,
                    on_step=_stop_at("segnet", 5))
+    assert StageProgress.in_folder(folder, "quarter", cfg.to_dict()).load()["finished"]
     saved = StageProgress.in_folder(folder, "segnet", cfg.to_dict()).load()
     assert saved["step"] == 4 and not saved["finished"]
     assert not (folder / "artnet.pt").exists()
@@ -83,9 +94,12 @@ def test_sequential_run_interrupted_in_each_stage_resumes_to_the_same_weights(ti
     resumed, log = train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2,
                               on_step=lambda st, k, v: seen.append((st, k)))
     _assert_same(resumed, whole)
-    # The finished Seg-Net and Art-Net's first saved steps replay their history first.
-    assert seen[:2] == [("segnet", 1), ("artnet", 1)]
+    # The finished classifier and Seg-Net and Art-Net's first saved steps replay their
+    # history first.
+    assert seen[:3] == [("quarter", 1), ("segnet", 1), ("artnet", 1)]
     assert [k for st, k in seen if st == "artnet"] == [1, 3, 4, 5, 6, 7]
+    assert log["quarter"]["steps"] == 5 and log["quarter"]["samples"] == 15
+    assert log["quarter"]["history"] == whole_log["quarter"]["history"]
     for stage in ("segnet", "artnet"):
         assert log[stage]["steps"] == 7 and log[stage]["samples"] == 21
         assert log[stage]["last_losses"] == whole_log[stage]["last_losses"]
@@ -118,7 +132,8 @@ def test_progress_of_another_configuration_or_a_broken_file_is_refused(tiny_spli
     folder = tmp_path / "progress"
     train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2)
     other = cfg.with_overrides({"seg_train.lr": 1e-2})
-    with pytest.raises(CartbenchError, match=r"segnet\.pt.*another configuration.*seg_train"):
+    # The front classifier's stage comes first, and its save is checked first.
+    with pytest.raises(CartbenchError, match=r"quarter\.pt.*another configuration.*seg_train"):
         train_cart(tiny_split["train"], other, progress_dir=folder)
     (folder / "segnet.pt").write_bytes(b"not a torch file")
     with pytest.raises(CartbenchError, match=r"cannot read Cart training progress .*segnet\.pt"):

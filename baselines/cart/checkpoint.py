@@ -30,6 +30,7 @@ def save_cart(path: str | os.PathLike, model: CartModel, *, train_fingerprint: s
         "num_points": int(num_points), "train_fingerprint": str(train_fingerprint),
         "train_log": train_log or {},
         "segnet": model.segnet.state_dict(), "artnet": model.artnet.state_dict(),
+        **({} if model.quarter is None else {"quarter": model.quarter.state_dict()}),
     }, path)
     return path
 
@@ -54,8 +55,14 @@ def load_cart(path: str | os.PathLike, *, expected_K: int | None = None, device:
     try:
         model.segnet.load_state_dict(blob["segnet"])
         model.artnet.load_state_dict(blob["artnet"])
+        if model.quarter is not None:
+            if "quarter" not in blob:
+                raise CartbenchError(f"{path}: the configuration has a front classifier "
+                                     "(quarter_train.steps > 0) but the file has no "
+                                     "'quarter' weights")
+            model.quarter.load_state_dict(blob["quarter"])
     except RuntimeError as exc:
         raise CartbenchError(f"{path}: weights do not fit the stored configuration: {exc}") from exc
     model.eval()
-    meta = {k: v for k, v in blob.items() if k not in ("segnet", "artnet")}
+    meta = {k: v for k, v in blob.items() if k not in ("segnet", "artnet", "quarter")}
     return model, meta

@@ -91,20 +91,42 @@ class VoteConfig:
 
 
 #: How Seg-Net's yaw estimate is refined (see :class:`YawRefineConfig`).
-YAW_REFINES = ("planes", "none")
+YAW_REFINES = ("quarter", "planes", "none")
 
 
 @dataclass(frozen=True)
 class YawRefineConfig:
-    """Inference with ``canonical_yaw``: ``"planes"`` snaps Seg-Net's yaw estimate to the
-    nearest quarter turn of the cloud's dominant vertical-plane direction (``yaw.py``);
-    ``"none"`` takes Seg-Net's estimate as it is."""
+    """Inference with ``canonical_yaw``: ``"quarter"`` takes the quarter turn of the cloud's
+    dominant vertical-plane direction (``yaw.py``) that the front classifier scores highest
+    (``quarter.py``; needs a model trained with ``quarter_train.steps > 0``); ``"planes"``
+    the quarter turn nearest to Seg-Net's yaw estimate; ``"none"`` Seg-Net's estimate as it
+    is."""
     method: str = "planes"
 
     def __post_init__(self) -> None:
         if self.method not in YAW_REFINES:
             raise ValueError(f"yaw_refine.method must be one of {', '.join(YAW_REFINES)}, "
                              f"got {self.method!r}")
+
+
+@dataclass(frozen=True)
+class QuarterConfig:
+    """The front classifier of ``yaw_refine.method = "quarter"`` (``quarter.py``): PointNet
+    width (the per-point MLP is width, 2x, 4x), random points per training cloud (also the
+    size of each subset scored at inference), the base direction's training jitter (degrees)
+    and the fraction of training movable flags flipped."""
+
+    width: int = 32
+    points: int = 512
+    base_jitter_deg: float = 3.0
+    label_flip: float = 0.05
+
+    def __post_init__(self) -> None:
+        if int(self.width) < 1 or int(self.points) < 1:
+            raise ValueError(f"quarter.width and quarter.points must be >= 1, got "
+                             f"{self.width!r} and {self.points!r}")
+        if not 0.0 <= float(self.label_flip) <= 1.0:
+            raise ValueError(f"quarter.label_flip must be in [0, 1], got {self.label_flip!r}")
 
 
 @dataclass(frozen=True)
@@ -137,6 +159,11 @@ class CartConfig:
     ttsa: TTSAConfig = field(default_factory=TTSAConfig)
     seg_train: StageConfig = field(default_factory=StageConfig)
     art_train: StageConfig = field(default_factory=StageConfig)
+    #: The front classifier (``quarter.py``), trained before Seg-Net in Seg-Net's process when
+    #: ``canonical_yaw`` is on and ``quarter_train.steps > 0`` (0, what older checkpoints
+    #: mean: no classifier).
+    quarter: QuarterConfig = field(default_factory=QuarterConfig)
+    quarter_train: StageConfig = field(default_factory=lambda: StageConfig(steps=0))
     #: Random rotation about +z applied to each training sample (degrees, full circle = 180).
     yaw_augment_deg: float = 180.0
     #: Art-Net's training commands: ``"given"`` (the data's commands) or ``"all_parts"`` (an
@@ -177,9 +204,18 @@ class CartConfig:
         if not 0.0 <= float(self.canonical_jitter_deg) <= 180.0:
             raise ValueError(f"canonical_jitter_deg must be in [0, 180] degrees, got "
                              f"{self.canonical_jitter_deg!r}")
+        if self.yaw_refine.method == "quarter" and not self.has_quarter:
+            raise ValueError("yaw_refine.method 'quarter' needs the front classifier: "
+                             "canonical_yaw true and quarter_train.steps > 0 (a checkpoint "
+                             "trained without it can use 'planes' or 'none')")
         if not 0.0 <= float(self.seg_articulation_prob) <= 1.0:
             raise ValueError(f"seg_articulation_prob must be in [0, 1], got "
                              f"{self.seg_articulation_prob!r}")
+
+    @property
+    def has_quarter(self) -> bool:
+        """Whether the model has the front classifier (``quarter.py``)."""
+        return bool(self.canonical_yaw) and int(self.quarter_train.steps) > 0
 
     def to_dict(self) -> dict:
         return _lists(asdict(self))
@@ -246,17 +282,22 @@ _NESTED = {
     (CartConfig, "ttsa"): TTSAConfig,
     (CartConfig, "seg_train"): StageConfig,
     (CartConfig, "art_train"): StageConfig,
+    (CartConfig, "quarter"): QuarterConfig,
+    (CartConfig, "quarter_train"): StageConfig,
 }
 
 
 def _default() -> CartConfig:
     # Sized for a 2-core CPU and the default preset (2700 training clouds of 2048 points): the
     # two stages run at once, one core each (stage_schedule "concurrent"), Seg-Net about 23 min
-    # and Art-Net about 25 min on an idle machine; the 27-minute caps keep a slower or busier
-    # machine within 30 min (a cap that bites is recorded in the training log).
+    # and Art-Net about 25 min on an idle machine; the caps keep a slower or busier machine
+    # within 30 min (a cap that bites is recorded in the training log). The front classifier
+    # trains first in Seg-Net's process (about 3 min), so Seg-Net's cap is 3 min shorter.
     return CartConfig(
-        seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=27.0),
+        seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=24.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
+        quarter_train=StageConfig(steps=600, batch_size=16, lr=1e-3, max_minutes=3.0),
+        yaw_refine=YawRefineConfig(method="quarter"),
         stage_schedule="concurrent",
         canonical_yaw=True,
         recipe="default",
@@ -275,6 +316,9 @@ def _paper() -> CartConfig:
             command_width=128, head_width=128),
         seg_train=StageConfig(steps=60000, batch_size=16, lr=1e-3),
         art_train=StageConfig(steps=60000, batch_size=16, lr=1e-3),
+        quarter=QuarterConfig(width=64),
+        quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3),
+        yaw_refine=YawRefineConfig(method="quarter"),
         canonical_yaw=True,
         recipe="paper",
     )
@@ -304,5 +348,5 @@ def recipe(name: str) -> CartConfig:
 
 
 __all__ = ["AXIS_LOSSES", "AXIS_VOTES", "YAW_REFINES", "ArtNetConfig", "CartConfig",
-           "ClusterConfig", "LEGACY_AXIS_LOSS", "RECIPES", "SegNetConfig", "StageConfig",
-           "TTSAConfig", "VoteConfig", "YawRefineConfig", "recipe", "replace"]
+           "ClusterConfig", "LEGACY_AXIS_LOSS", "QuarterConfig", "RECIPES", "SegNetConfig",
+           "StageConfig", "TTSAConfig", "VoteConfig", "YawRefineConfig", "recipe", "replace"]

@@ -22,9 +22,10 @@ from baselines.cart.artnet import ArtNet, ArtOutput
 from baselines.cart.clustering import Clusters, cluster_parts
 from baselines.cart.config import CartConfig
 from baselines.cart.geometry import move_points, rotate_z
+from baselines.cart.quarter import QuarterNet, pick_front
 from baselines.cart.segnet import SegNet
 from baselines.cart.ttsa import PartJoint, adapt_motion
-from baselines.cart.yaw import refine_yaw
+from baselines.cart.yaw import plane_direction, refine_yaw, wrap_angle
 
 
 @dataclass
@@ -125,10 +126,14 @@ class CartModel:
         self.cfg, self.K, self.device = cfg, int(K), device
         self.segnet = (segnet or SegNet(cfg.segnet, yaw_head=cfg.canonical_yaw)).to(device)
         self.artnet = (artnet or ArtNet(cfg.artnet, K)).to(device)
+        #: The front classifier (``quarter.py``); None unless ``cfg.has_quarter``.
+        self.quarter = QuarterNet(cfg.quarter).to(device) if cfg.has_quarter else None
 
     def eval(self) -> CartModel:
         self.segnet.eval()
         self.artnet.eval()
+        if self.quarter is not None:
+            self.quarter.eval()
         return self
 
     @torch.no_grad()
@@ -145,8 +150,13 @@ class CartModel:
         if out.yaw is None:
             return clusters, None
         yaw = float(out.yaw[0])
-        if self.cfg.yaw_refine.method == "planes":
+        method = self.cfg.yaw_refine.method
+        if method == "planes":
             yaw = refine_yaw(points, prob, yaw)
+        elif method == "quarter":
+            base = plane_direction(points, prob)
+            yaw = float(wrap_angle(pick_front(self.quarter, points, prob,
+                                              yaw if base is None else base)))
         return clusters, yaw
 
     def to_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:

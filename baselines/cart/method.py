@@ -58,7 +58,8 @@ def warn_capped_stages(cfg: CartConfig, log: dict) -> None:
     """Warn, per stage of the training ``log`` that its wall-clock cap stopped, how many of
     its planned steps it trained: on a slower machine a capped recipe trains fewer steps, and
     its results fall short of those measured (README.md)."""
-    for key, name, stage in (("segnet", "Seg-Net", cfg.seg_train),
+    for key, name, stage in (("quarter", "The front classifier", cfg.quarter_train),
+                             ("segnet", "Seg-Net", cfg.seg_train),
                              ("artnet", "Art-Net", cfg.art_train)):
         entry = log.get(key) or {}
         if entry.get("stopped_by_cap"):
@@ -130,7 +131,9 @@ class CartMethod(Predictor):
         empty = {f"seg_{k}": None for k in _SEG_KEYS} | {f"art_{k}": None for k in _ART_KEYS}
 
         def on_step(stage: str, step: int, values: dict[str, float]) -> None:
-            if step % _LOG_EVERY and step != 1:
+            # log.csv numbers Seg-Net's steps, then Art-Net's; the front classifier's short
+            # stage is in the training log's "quarter" entry instead.
+            if stage == "quarter" or (step % _LOG_EVERY and step != 1):
                 return
             prefix = "seg_" if stage == "segnet" else "art_"
             glob = step if stage == "segnet" else seg_steps + step

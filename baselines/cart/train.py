@@ -35,6 +35,7 @@ from baselines.cart.geometry import rotate_z
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
 from baselines.cart.progress import DEFAULT_EVERY, StageProgress
+from baselines.cart.quarter import QuarterNet, quarter_terms
 from baselines.cart.segnet import SegNet
 from baselines.common.schedule import cosine_lr, stage_progress
 from cartbench.data.sample import Command
@@ -254,6 +255,21 @@ def train_segnet(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str =
                        progress)
 
 
+def train_quarter(net: QuarterNet, ds: CartDataset, cfg: CartConfig, device: str = "cpu",
+                  on_step: StepHook | None = None, progress: StageProgress | None = None
+                  ) -> StageLog:
+    """The front classifier (``quarter.py``) on ``ds``'s clouds, movable flags and yaw; with
+    ``progress``, resumable (:func:`_stage_loop`)."""
+    rng = np.random.default_rng([cfg.seed, 3])
+
+    def step(batch: dict) -> dict[str, torch.Tensor]:
+        b = _to(batch, device)
+        return quarter_terms(net, b["points"], b["point_movable"], batch_yaw(b), rng)
+
+    return _stage_loop("quarter", cfg.quarter_train, net, ds, cfg.seed + 2, rng, step,
+                       on_step, progress)
+
+
 @torch.no_grad()
 def segnet_cluster_labels(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str = "cpu",
                           batch_size: int = 16) -> dict[int, np.ndarray]:
@@ -373,7 +389,9 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
                progress_every: int = DEFAULT_EVERY) -> tuple[CartModel, dict]:
     """Train both networks on ``train_path``; returns the model and a JSON-able training log.
 
-    ``cfg.stage_schedule``: ``"sequential"`` trains Seg-Net, then Art-Net on its clusters;
+    With ``cfg.has_quarter`` the front classifier (``quarter.py``) trains first, in the
+    process that trains Seg-Net. ``cfg.stage_schedule``: ``"sequential"`` trains Seg-Net,
+    then Art-Net on its clusters;
     ``"concurrent"`` trains both at once (:mod:`baselines.cart.concurrent`), Art-Net on the
     ground-truth parts. ``model``: a model whose Seg-Net is already trained (a resumed run);
     Seg-Net training is then skipped and Art-Net trains here. ``after_segnet(model, seg_log)``
@@ -399,7 +417,16 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
             return None
         return StageProgress.in_folder(progress_dir, stage, cfg.to_dict(), progress_every)
 
+    quarter_log: dict | None = None
+
     def segnet_stage(hook: StepHook | None) -> dict:
+        nonlocal quarter_log
+        if model.quarter is not None:
+            say(f"cart: front classifier, {cfg.quarter_train.steps} steps of "
+                f"{cfg.quarter_train.batch_size}")
+            quarter_log = train_quarter(model.quarter, ds, cfg, device, hook,
+                                        progress("quarter")).to_dict()
+            say(f"cart: front classifier done in {quarter_log['seconds']:.0f} s")
         say(f"cart: Seg-Net, {cfg.seg_train.steps} steps of {cfg.seg_train.batch_size}")
         seg_log = train_segnet(model.segnet, seg_dataset(train_path, cfg), cfg, device,
                                hook, progress("segnet")).to_dict()
@@ -437,6 +464,7 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
     for p in model.segnet.parameters():
         p.requires_grad_(True)
     model.eval()
-    return model, {"segnet": seg, "artnet": art, "stage_schedule": cfg.stage_schedule,
+    extra = {} if quarter_log is None else {"quarter": quarter_log}
+    return model, {**extra, "segnet": seg, "artnet": art, "stage_schedule": cfg.stage_schedule,
                    "mask_seconds": round(mask_seconds, 3), "train_samples": len(ds),
                    "torch_threads": torch.get_num_threads()}

@@ -6,7 +6,9 @@ like most articulated furniture, are boxes whose static body has faces along the
 frame's axes, so the horizontal normals of their flat, static points point along the object's
 axes. :func:`refine_yaw` finds that direction up to a quarter turn, the peak of a von Mises
 kernel density over ``4 * azimuth`` of those normals, and takes the one of its four turns
-nearest to Seg-Net's estimate. A cloud with too few such points keeps Seg-Net's estimate.
+nearest to Seg-Net's estimate (``yaw_refine.method = "planes"``), or the one the front
+classifier of ``quarter.py`` picks (``"quarter"``). A cloud with too few such points keeps
+Seg-Net's estimate as the direction to turn.
 Angles in rad; points in D, sample frame.
 """
 
@@ -50,27 +52,36 @@ def quarter_turn_direction(azimuth: np.ndarray, kappa: float) -> float:
     return float(_GRID[int(np.argmax(score))])
 
 
-def refine_yaw(points: np.ndarray, movable_prob: np.ndarray, coarse_yaw: float, *,
-               neighbours: int = 16, min_horizontal: float = 0.9, max_variation: float = 0.05,
-               min_points: int = 20, kappa: float = 40.0) -> float:
-    """Seg-Net's ``coarse_yaw`` (rad) snapped to the nearest quarter turn of the dominant
-    vertical-plane direction of the cloud ``points`` (N, 3).
+def plane_direction(points: np.ndarray, movable_prob: np.ndarray, *, neighbours: int = 16,
+                    min_horizontal: float = 0.9, max_variation: float = 0.05,
+                    min_points: int = 20, kappa: float = 40.0) -> float | None:
+    """The dominant vertical-plane direction (rad, in [-pi/4, pi/4), up to a quarter turn) of
+    the cloud ``points`` (N, 3), or None when fewer than ``min_points`` points are flat and
+    vertical.
 
     The planes are read from points whose normal is horizontal (its xy part at least
     ``min_horizontal`` long) and whose surface variation is at most ``max_variation``, and of
     those the static ones (``movable_prob`` < 0.5: open doors and lids turn their faces away
-    from the body's axes); all such points when fewer than ``min_points`` are static;
-    ``coarse_yaw`` unchanged when fewer than ``min_points`` are flat and vertical at all.
+    from the body's axes); all such points when fewer than ``min_points`` are static.
     """
     pn = plane_normals(points, neighbours)
     flat = (np.hypot(pn.normal[:, 0], pn.normal[:, 1]) >= min_horizontal) & (
         pn.variation <= max_variation)
     if flat.sum() < min_points:
-        return float(coarse_yaw)
+        return None
     use = flat & (np.asarray(movable_prob) < 0.5)
     if use.sum() < min_points:
         use = flat
-    azimuth = np.arctan2(pn.normal[use, 1], pn.normal[use, 0])
-    base = quarter_turn_direction(azimuth, kappa)
+    return quarter_turn_direction(np.arctan2(pn.normal[use, 1], pn.normal[use, 0]), kappa)
+
+
+def refine_yaw(points: np.ndarray, movable_prob: np.ndarray, coarse_yaw: float,
+               **plane_settings) -> float:
+    """Seg-Net's ``coarse_yaw`` (rad) snapped to the nearest quarter turn of the cloud's
+    :func:`plane_direction` (``plane_settings`` are its keywords); ``coarse_yaw`` unchanged
+    when the cloud has too few flat vertical points."""
+    base = plane_direction(points, movable_prob, **plane_settings)
+    if base is None:
+        return float(coarse_yaw)
     turns = base + np.arange(-4, 5) * (np.pi / 2)
     return float(wrap_angle(turns[int(np.argmin(np.abs(wrap_angle(turns - coarse_yaw))))]))

@@ -1,0 +1,149 @@
+"""Cart's front classifier (``baselines/cart/quarter.py``, ``yaw_refine.method = "quarter"``):
+which quarter turn of the cloud's plane direction is the object's front."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from baselines.cart.checkpoint import load_cart, save_cart
+from baselines.cart.config import CartConfig, QuarterConfig, recipe
+from baselines.cart.infer import CartModel
+from baselines.cart.quarter import QuarterNet, candidate_yaws, pick_front, quarter_terms
+from baselines.cart.yaw import plane_direction, wrap_angle
+from cartbench.errors import CartbenchError
+
+SMALL = QuarterConfig(width=16, points=128, base_jitter_deg=3.0, label_flip=0.0)
+
+
+def _turn(points: np.ndarray, yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return points @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]).T
+
+
+def _open_box(rng: np.random.Generator, n: int = 512) -> np.ndarray:
+    """A shelf 0.4 (x) by 0.6 (y) by 0.5 (z), object frame, open at its front (-x): back
+    face, two sides, top and bottom, ``n`` points in all."""
+    faces = [((0.2, 0, 0), (0, 0.3, 0), (0, 0, 0.25)), ((0, -0.3, 0), (0.2, 0, 0), (0, 0, 0.25)),
+             ((0, 0.3, 0), (0.2, 0, 0), (0, 0, 0.25)), ((0, 0, 0.25), (0.2, 0, 0), (0, 0.3, 0)),
+             ((0, 0, -0.25), (0.2, 0, 0), (0, 0.3, 0))]
+    per = [n - 4 * (n // 5)] + [n // 5] * 4
+    out = []
+    for (c, u, v), m in zip(faces, per, strict=True):
+        a, b = rng.uniform(-1, 1, (2, m, 1))
+        out.append(np.asarray(c) + a * np.asarray(u) + b * np.asarray(v))
+    return np.concatenate(out).astype(np.float32)
+
+
+def _batch(rng: np.random.Generator, b: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    yaw = rng.uniform(-math.pi, math.pi, b)
+    pts = np.stack([_turn(_open_box(rng), y) for y in yaw]).astype(np.float32)
+    return torch.from_numpy(pts), torch.zeros(b, pts.shape[1]), torch.from_numpy(yaw).float()
+
+
+def test_candidates_are_the_four_quarter_turns_of_the_base():
+    np.testing.assert_allclose(candidate_yaws(0.1), [0.1, 0.1 + math.pi / 2, 0.1 + math.pi,
+                                                     0.1 + 1.5 * math.pi])
+
+
+def test_scores_turn_with_the_cloud():
+    """A candidate is scored on the cloud turned by minus the candidate, so turning the cloud
+    and its candidates together leaves every score as it was."""
+    torch.manual_seed(0)
+    net = QuarterNet(SMALL).eval()
+    pts, mov, _ = _batch(np.random.default_rng(0), 2)
+    mov[:, ::3] = 1.0
+    cands = torch.tensor([[0.3, 1.0, -2.0, 2.5], [0.0, 0.5, 1.0, 1.5]])
+    turn = 0.7
+    turned = torch.from_numpy(np.stack([_turn(p.numpy(), turn) for p in pts]).astype(np.float32))
+    with torch.no_grad():
+        a, b = net(pts, mov, cands), net(turned, mov, cands + turn)
+    assert a.shape == (2, 4)
+    torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)
+    with torch.no_grad():
+        assert not torch.allclose(a, net(pts, torch.zeros_like(mov), cands))  # reads the flags
+
+
+def test_training_learns_the_front_of_an_open_shelf():
+    """A few hundred steps on shelves under random yaws: the loss falls, and the classifier
+    then picks the true yaw among the four turns of the shelf's own plane direction."""
+    torch.manual_seed(0)
+    rng = np.random.default_rng(1)
+    net = QuarterNet(SMALL)
+    opt = torch.optim.Adam(net.parameters(), 3e-3)
+    losses = []
+    for _ in range(150):
+        pts, mov, yaw = _batch(rng, 8)
+        loss = quarter_terms(net, pts, mov, yaw, rng)["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert np.mean(losses[:10]) > 1.2 and np.mean(losses[-10:]) < 0.2
+    test = np.random.default_rng(2)
+    errors = []
+    for yaw in test.uniform(-math.pi, math.pi, 12):
+        pts = _turn(_open_box(test, 1024), yaw)
+        prob = np.zeros(len(pts))
+        base = plane_direction(pts, prob)
+        assert base is not None
+        errors.append(abs(wrap_angle(pick_front(net, pts, prob, base) - yaw)))
+    assert max(errors) < math.radians(2)
+
+
+def test_pick_front_scores_interleaved_subsets_deterministically():
+    torch.manual_seed(0)
+    net = QuarterNet(SMALL).eval()
+    pts = _turn(_open_box(np.random.default_rng(3), 520), 0.4).astype(np.float32)  # 4 x 130
+    prob = np.zeros(len(pts))
+    pick = pick_front(net, pts, prob, 0.2)
+    assert pick in candidate_yaws(0.2)
+    assert pick_front(net, pts, prob, 0.2) == pick
+    groups = torch.from_numpy(pts).reshape(130, 4, 3).transpose(0, 1)
+    with torch.no_grad():
+        scores = net(groups, torch.zeros(4, 130),
+                     torch.tensor(candidate_yaws(0.2), dtype=torch.float32).expand(4, 4))
+    assert pick == candidate_yaws(0.2)[int(scores.mean(0).argmax())]
+
+
+def _quarter_cfg() -> CartConfig:
+    return recipe("tiny").with_overrides({"canonical_yaw": True, "quarter_train.steps": 5,
+                                          "quarter.width": 16, "quarter.points": 128,
+                                          "yaw_refine.method": "quarter"})
+
+
+def test_quarter_refinement_needs_the_classifier_and_older_configs_have_none():
+    with pytest.raises(CartbenchError, match="'quarter' needs the front classifier"):
+        recipe("tiny").with_overrides({"canonical_yaw": True, "yaw_refine.method": "quarter"})
+    old = recipe("default").to_dict()
+    del old["quarter"], old["quarter_train"]
+    old["yaw_refine"] = {"method": "planes"}
+    cfg = CartConfig.from_dict(old)
+    assert not cfg.has_quarter and CartModel(cfg, 3).quarter is None
+    assert recipe("default").has_quarter and recipe("default").yaw_refine.method == "quarter"
+    assert not recipe("tiny").has_quarter
+
+
+def test_segment_and_yaw_takes_the_classifiers_turn_of_the_plane_direction(tmp_path):
+    """With ``"quarter"`` the yaw is the classifier's pick among the turns of the cloud's plane
+    direction, whatever Seg-Net's own (here untrained) estimate; the weights round-trip."""
+    torch.manual_seed(0)
+    model = CartModel(_quarter_cfg(), 3).eval()
+    pts = _turn(_open_box(np.random.default_rng(4), 1024), 2.0).astype(np.float32)
+    out = model.segnet(torch.from_numpy(pts)[None])
+    prob = out.movable_prob[0].detach().numpy()
+    base = plane_direction(pts, prob)
+    _, yaw = model.segment_and_yaw(pts)
+    assert yaw == pytest.approx(float(wrap_angle(pick_front(model.quarter, pts, prob, base))))
+    path = save_cart(tmp_path / "cart.pt", model, train_fingerprint="sha256:x", num_points=1024)
+    loaded, meta = load_cart(path)
+    assert "quarter" not in meta
+    assert loaded.segment_and_yaw(pts)[1] == pytest.approx(yaw)
+    blob = torch.load(path, weights_only=True)
+    del blob["quarter"]
+    torch.save(blob, path)
+    with pytest.raises(CartbenchError, match="has no 'quarter' weights"):
+        load_cart(path)

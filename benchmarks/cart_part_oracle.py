@@ -4,7 +4,7 @@ Seg-Net cluster that holds the command point (what ``cart`` does) and over the t
 Usage::
 
     .venv/bin/python benchmarks/cart_part_oracle.py --weights RUN/final/state/cart.pt \
-        --data out/default/val.h5 [--samples 450] [--yaw true]
+        --data out/default/val.h5 [--samples 450] [--yaw true] [--refine planes]
 
 For ``--samples`` clouds spread evenly over a labelled split file (sample frame), each command
 is answered twice by the same Art-Net forward pass, votes over the two point sets. Printed per
@@ -15,8 +15,8 @@ sign-aligned with the axis as in the metrics). For a model trained with ``canoni
 Art-Net reads the cloud turned by Seg-Net's yaw estimate (as ``cart`` does), and the error of
 that estimate against the file's ``yaw`` is printed per category (degrees). ``--yaw true``
 turns the cloud by the file's own ``yaw`` instead (an oracle frame): the gap to the default
-``--yaw estimate`` is what the yaw estimate costs. One torch thread; nothing here is asserted
-in tests.
+``--yaw estimate`` is what the yaw estimate costs. ``--refine`` sets ``yaw_refine.method``
+for the run (default: the checkpoint's). One torch thread; nothing here is asserted in tests.
 """
 
 from __future__ import annotations
@@ -55,12 +55,15 @@ def _score(out, c: int, idx: np.ndarray, pts: torch.Tensor, agnostic: bool, cmd,
     return row
 
 
-def run(weights: str, data: str, samples: int, yaw_source: str = "estimate"
+def run(weights: str, data: str, samples: int, yaw_source: str = "estimate",
+        refine: str | None = None
         ) -> tuple[dict[tuple[str, str], dict[str, list]], dict[str, list[float]]]:
     """Per (category, joint type) error lists, and per category Seg-Net's yaw errors
     (degrees; empty unless the model canonicalises the yaw). ``yaw_source`` "true" turns the
     cloud by the file's yaw instead of Seg-Net's estimate."""
     model, _ = load_cart(weights)
+    if refine is not None:
+        model.cfg = model.cfg.with_overrides({"yaw_refine.method": refine})
     model.eval()
     agnostic = model.cfg.artnet.axis_loss == "sign_agnostic"
     if model.cfg.artnet.part_input:
@@ -105,19 +108,22 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=450)
     ap.add_argument("--yaw", choices=("estimate", "true"), default="estimate",
                     help="the frame Art-Net reads: Seg-Net's yaw estimate or the file's yaw")
+    ap.add_argument("--refine", choices=("quarter", "planes", "none"), default=None,
+                    help="yaw_refine.method for this run (default: the checkpoint's)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     try:
         if args.yaw == "true" and not load_cart(args.weights)[0].cfg.canonical_yaw:
             raise CartbenchError(f"{args.weights}: --yaw true needs a model trained with "
                                  "canonical_yaw")
-        groups, yaw_errors = run(args.weights, args.data, args.samples, args.yaw)
+        groups, yaw_errors = run(args.weights, args.data, args.samples, args.yaw, args.refine)
     except CartbenchError as exc:
         raise SystemExit(f"cart_part_oracle: error: {exc}") from None
     cols = [("iou", "cluster IoU (%)", 1), ("type", "type acc (%)", 100),
             ("axis", "axis (deg)", 1), ("position", "position (D)", 1),
             ("motion", "motion (deg or D)", 1)]
-    print(f"{args.weights} on {args.data} (Art-Net's frame: {args.yaw} yaw): "
+    print(f"{args.weights} on {args.data} (Art-Net's frame: {args.yaw} yaw, refined by "
+          f"{args.refine or 'the checkpoint'}): "
           "seg = Seg-Net cluster, true = true part")
     head = ["column", "n"] + [f"{label} {w}" if key != "iou" else label
                               for key, label, _ in cols for w in (("seg", "true")

@@ -75,6 +75,33 @@ def test_a_run_within_its_caps_warns_nothing():
                                             "artnet": {"steps": 6, "stopped_by_cap": False}})
 
 
+def test_log_csv_takes_art_nets_first_row_before_seg_nets_yaw(tiny_split, tmp_path,
+                                                             monkeypatch):
+    """With the front classifier training first, Art-Net's first row can reach log.csv before
+    Seg-Net's, whose yaw term must still have its column; the classifier's rows stay out."""
+    import baselines.cart.method as cart_method
+
+    real = cart_method.train_cart
+
+    def art_row_first(path, cfg, *, on_step, **kw):
+        on_step("quarter", 1, {"quarter": 1.3, "total": 1.3})
+        on_step("artnet", 1, {"total": 4.0, "type": 0.5})
+        on_step("segnet", 1, {"total": 2.0, "class": 0.3, "yaw": 0.7})
+        return real(path, cfg, **kw)
+
+    monkeypatch.setattr(cart_method, "train_cart", art_row_first)
+    overrides = json.dumps({"seg_train.steps": 2, "art_train.steps": 2, "canonical_yaw": True})
+    rc = main(["train", "--method", "cart", "--data", str(tiny_split["train"]), "--out",
+               str(tmp_path / "run"), "--set", "recipe=tiny", "--set", f"overrides={overrides}",
+               "--no-progress"])
+    assert rc == 0
+    header, *rows = (tmp_path / "run" / "log.csv").read_text().splitlines()
+    cols = header.split(",")
+    assert "seg_yaw" in cols and not any(c.startswith("quarter") for c in cols)
+    got = [dict(zip(cols, r.split(","), strict=True)) for r in rows]
+    assert [(r["art_total"], r["seg_yaw"]) for r in got] == [("4.0", ""), ("", "0.7")]
+
+
 def test_predict_with_and_without_ttsa(trained, tiny_split, tmp_path):
     data = tiny_split["test_public"]
     motions = {}

@@ -12,7 +12,13 @@ import torch
 from baselines.cart.checkpoint import load_cart, save_cart
 from baselines.cart.config import CartConfig, QuarterConfig, recipe
 from baselines.cart.infer import CartModel
-from baselines.cart.quarter import QuarterNet, candidate_yaws, pick_front, quarter_terms
+from baselines.cart.quarter import (
+    QuarterNet,
+    candidate_yaws,
+    front_scores,
+    pick_front,
+    quarter_terms,
+)
 from baselines.cart.yaw import plane_direction, wrap_angle
 from cartbench.errors import CartbenchError
 
@@ -94,19 +100,44 @@ def test_training_learns_the_front_of_an_open_shelf():
     assert max(errors) < math.radians(2)
 
 
-def test_pick_front_scores_interleaved_subsets_deterministically():
+def test_front_scores_average_interleaved_subsets_and_pick_the_best():
     torch.manual_seed(0)
     net = QuarterNet(SMALL).eval()
-    pts = _turn(_open_box(np.random.default_rng(3), 520), 0.4).astype(np.float32)  # 4 x 130
-    prob = np.zeros(len(pts))
-    pick = pick_front(net, pts, prob, 0.2)
-    assert pick in candidate_yaws(0.2)
-    assert pick_front(net, pts, prob, 0.2) == pick
-    groups = torch.from_numpy(pts).reshape(130, 4, 3).transpose(0, 1)
+    pts = _turn(_open_box(np.random.default_rng(3), 522), 0.4).astype(np.float32)
+    prob = np.random.default_rng(5).random(len(pts))
+    scores = front_scores(net, pts, prob, 0.2)  # 4 subsets of 130; the last 2 points left out
+    groups = torch.from_numpy(pts[:520]).reshape(130, 4, 3).transpose(0, 1)
+    flags = torch.from_numpy((prob[:520] >= 0.5).astype(np.float32)).reshape(130, 4).T
     with torch.no_grad():
-        scores = net(groups, torch.zeros(4, 130),
-                     torch.tensor(candidate_yaws(0.2), dtype=torch.float32).expand(4, 4))
-    assert pick == candidate_yaws(0.2)[int(scores.mean(0).argmax())]
+        each = net(groups, flags,
+                   torch.tensor(candidate_yaws(0.2), dtype=torch.float32).expand(4, 4))
+    np.testing.assert_allclose(scores, each.mean(0).numpy(), rtol=1e-6, atol=1e-6)
+    assert not torch.allclose(each[0], each[1])  # the subsets do differ
+    np.testing.assert_array_equal(front_scores(net, pts, prob, 0.2), scores)
+    assert pick_front(net, pts, prob, 0.2) == candidate_yaws(0.2)[int(np.argmax(scores))]
+
+
+def test_a_training_batch_subsamples_flips_flags_and_hides_the_true_candidate(monkeypatch):
+    cfg = QuarterConfig(width=8, points=300, base_jitter_deg=3.0, label_flip=0.25)
+    net = QuarterNet(cfg)
+    seen = {}
+
+    def spy(points, movable, candidates):
+        seen.update(points=points, movable=movable, candidates=candidates)
+        return torch.zeros(candidates.shape, requires_grad=True)
+
+    monkeypatch.setattr(net, "forward", spy)
+    pts, mov, yaw = _batch(np.random.default_rng(6), 8)
+    terms = quarter_terms(net, pts, mov, yaw, np.random.default_rng(7))
+    assert float(terms["total"].detach()) == pytest.approx(math.log(4))  # equal scores
+    assert seen["points"].shape == (8, 300, 3) and seen["movable"].shape == (8, 300)
+    assert 0.2 < float(seen["movable"].mean()) < 0.3  # all-static flags, a quarter flipped
+    for row, p in zip(seen["points"], pts, strict=True):  # points of the cloud, no repeats
+        assert len(np.unique(row.numpy(), axis=0)) == 300
+        assert np.isin(row.numpy()[:, 0], p.numpy()[:, 0]).all()
+    # Exactly one candidate per cloud is within the jitter of the true yaw.
+    off = np.abs(wrap_angle(seen["candidates"].double().numpy() - yaw.double().numpy()[:, None]))
+    assert ((off <= math.radians(3.0) + 1e-5).sum(1) == 1).all()
 
 
 def _quarter_cfg() -> CartConfig:

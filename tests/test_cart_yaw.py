@@ -7,7 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from baselines.cart.yaw import plane_normals, quarter_turn_direction, refine_yaw, wrap_angle
+from baselines.cart.yaw import (
+    plane_direction,
+    plane_normals,
+    quarter_turn_direction,
+    refine_yaw,
+    wrap_angle,
+)
 
 GRID_STEP = math.radians(0.25)
 
@@ -52,6 +58,9 @@ def test_refine_snaps_a_coarse_estimate_to_the_boxs_faces(yaw):
     rng = np.random.default_rng(1)
     pts = _turn(_box(rng), yaw)
     static = np.zeros(len(pts))
+    base = plane_direction(pts, static)  # the box's yaw up to a quarter turn, in [-45, 45) deg
+    assert -math.pi / 4 <= base < math.pi / 4
+    assert float(wrap_angle(4 * (base - yaw))) == pytest.approx(0.0, abs=4 * GRID_STEP)
     for off in (-0.6, 0.2, 0.7):  # within 45 degrees: the box's own yaw
         got = refine_yaw(pts, static, yaw + off)
         assert float(wrap_angle(got - yaw)) == pytest.approx(0.0, abs=GRID_STEP)
@@ -80,5 +89,7 @@ def test_refine_keeps_the_coarse_estimate_without_vertical_planes():
     rng = np.random.default_rng(3)
     blob = rng.normal(size=(500, 3)) * 0.2  # no planes at all
     assert refine_yaw(blob, np.zeros(500), 1.234) == 1.234
+    assert plane_direction(blob, np.zeros(500)) is None
     top = _face(rng, np.zeros(3), np.array([0.2, 0, 0]), np.array([0, 0.2, 0]), 300)
     assert refine_yaw(top, np.zeros(300), -0.5) == -0.5  # a horizontal plane only
+    assert plane_direction(top, np.zeros(300)) is None

@@ -128,7 +128,10 @@ class CartMethod(Predictor):
             raise CartbenchError(f"method {self.name!r}: expected progress_every as a whole "
                                  f"number of steps >= 1, got {every!r}")
         seg_steps = cfg.seg_train.steps
-        empty = {f"seg_{k}": None for k in _SEG_KEYS} | {f"art_{k}": None for k in _ART_KEYS}
+        # Every row names every column: with the front classifier first, Art-Net's first row
+        # can reach log.csv before Seg-Net's, and the columns are fixed by the first row.
+        seg_keys = _SEG_KEYS + (("yaw",) if cfg.canonical_yaw else ())
+        empty = {f"seg_{k}": None for k in seg_keys} | {f"art_{k}": None for k in _ART_KEYS}
 
         def on_step(stage: str, step: int, values: dict[str, float]) -> None:
             # log.csv numbers Seg-Net's steps, then Art-Net's; the front classifier's short

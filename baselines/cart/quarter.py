@@ -83,12 +83,13 @@ def quarter_terms(net: QuarterNet, points: torch.Tensor, movable: torch.Tensor,
 
 
 @torch.no_grad()
-def pick_front(net: QuarterNet, points: np.ndarray, movable_prob: np.ndarray,
-               base: float) -> float:
-    """The candidate yaw (rad) of ``base`` that ``net`` scores highest for the cloud
-    ``points`` (N, 3) with Seg-Net's ``movable_prob`` (N,). The cloud is split into
-    ``N // cfg.points`` interleaved subsets (point ``i`` in subset ``i mod`` their number)
-    whose scores are averaged, so every point counts and the answer is deterministic."""
+def front_scores(net: QuarterNet, points: np.ndarray, movable_prob: np.ndarray,
+                 base: float) -> np.ndarray:
+    """Scores (4,) of the candidate yaws of ``base`` for the cloud ``points`` (N, 3) with
+    Seg-Net's ``movable_prob`` (N,) (flags at 0.5). The cloud is split into ``N //
+    cfg.points`` interleaved subsets (point ``i`` in subset ``i mod`` their number; the last
+    ``N mod`` their number points are left out) whose scores are averaged, so every point
+    counts and the answer is deterministic."""
     net.eval()
     dev = next(net.parameters()).device
     n = len(points)
@@ -99,7 +100,13 @@ def pick_front(net: QuarterNet, points: np.ndarray, movable_prob: np.ndarray,
                           device=dev)
     pts = pts.reshape(-1, groups, 3).transpose(0, 1)
     mov = mov.reshape(-1, groups).transpose(0, 1)
-    cands = candidate_yaws(base)
-    scores = net(pts, mov, torch.as_tensor(np.tile(cands, (groups, 1)), dtype=torch.float32,
-                                           device=dev)).mean(0)
-    return float(cands[int(torch.argmax(scores))])
+    cands = torch.as_tensor(np.tile(candidate_yaws(base), (groups, 1)), dtype=torch.float32,
+                            device=dev)
+    return net(pts, mov, cands).mean(0).cpu().numpy()
+
+
+def pick_front(net: QuarterNet, points: np.ndarray, movable_prob: np.ndarray,
+               base: float) -> float:
+    """The candidate yaw (rad) of ``base`` with the highest :func:`front_scores`."""
+    return float(candidate_yaws(base)[int(np.argmax(front_scores(net, points, movable_prob,
+                                                                 base)))])

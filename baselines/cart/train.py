@@ -38,6 +38,7 @@ from baselines.cart.progress import DEFAULT_EVERY, StageProgress
 from baselines.cart.quarter import QuarterNet, quarter_terms
 from baselines.cart.segnet import SegNet
 from baselines.common.schedule import cosine_lr, stage_progress
+from cartbench.data import open_split
 from cartbench.data.sample import Command
 from cartbench.data.torch_dataset import CartDataset, collate
 from cartbench.errors import CartbenchError
@@ -81,10 +82,11 @@ class BatchStream:
     ``seed * 1000 + epoch``. Batches are drawn as indices first, so skipping the ``start``
     batches of a resumed stage reads no sample."""
 
-    def __init__(self, ds: CartDataset, batch_size: int, seed: int, start: int = 0) -> None:
+    def __init__(self, ds: CartDataset, batch_size: int, seed: int, start: int = 0,
+                 collate_fn: Callable[[list[dict]], dict] = collate) -> None:
         if len(ds) == 0:
             raise CartbenchError(f"{ds.path}: no training samples")
-        self.ds, self.seed = ds, int(seed)
+        self.ds, self.seed, self.collate_fn = ds, int(seed), collate_fn
         self.batch_size = min(int(batch_size), len(ds))
         self.epoch, self.position = divmod(int(start), len(ds) // self.batch_size)
         self._order = self._epoch_order(self.epoch)
@@ -103,7 +105,36 @@ class BatchStream:
             self._order = self._epoch_order(self.epoch)
         idx = self._order[self.position]
         self.position += 1
-        return collate([self.ds[i] for i in idx])
+        return self.collate_fn([self.ds[i] for i in idx])
+
+
+class FrontClouds:
+    """The clouds (N, 3) in D, sample frame, movable flags (N,) and yaw (rad) of a labelled
+    split file's rows ``rows``, held in memory for the front classifier (``quarter.py``):
+    its steps are short, and reading each batch from the file would cost several times the
+    step. Items are dicts of ``points``, ``point_movable`` (float 0/1) and ``yaw``."""
+
+    def __init__(self, path: str | os.PathLike, rows: np.ndarray) -> None:
+        self.path = path
+        with open_split(path) as f:
+            if not f.has_labels:
+                raise CartbenchError(f"{path}: the front classifier trains on a labelled "
+                                     "(kind 'full') split file")
+            rows = np.asarray(rows)
+            self.points = torch.from_numpy(f.array("points")[rows].astype(np.float32))
+            self.movable = torch.from_numpy(f.array("point_movable")[rows].astype(np.float32))
+            self.yaw = torch.from_numpy(f.array("yaw")[rows].astype(np.float32))
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def __getitem__(self, i: int) -> dict:
+        return {"points": self.points[i], "point_movable": self.movable[i], "yaw": self.yaw[i]}
+
+
+def stack_items(items: list[dict]) -> dict:
+    """Items of equal-shaped tensors stacked into a batch."""
+    return {k: torch.stack([it[k] for it in items]) for k in items[0]}
 
 
 def turn(batch: dict, angle: torch.Tensor) -> dict:
@@ -196,7 +227,8 @@ def _save(progress: StageProgress, model: torch.nn.Module, opt: torch.optim.Opti
 def _stage_loop(name: str, stage: StageConfig, model: torch.nn.Module, ds: CartDataset,
                 seed: int, rng: np.random.Generator,
                 step_fn: Callable[[dict], dict[str, torch.Tensor]],
-                on_step: StepHook | None, progress: StageProgress | None = None) -> StageLog:
+                on_step: StepHook | None, progress: StageProgress | None = None,
+                collate_fn: Callable[[list[dict]], dict] = collate) -> StageLog:
     """Adam over ``stage.steps`` steps (or until the cap). With ``progress`` the stage's state
     is saved every ``progress.every`` steps and at the end, and a saved state is resumed
     from: its loss history is replayed through ``on_step`` first, then training goes on."""
@@ -207,7 +239,7 @@ def _stage_loop(name: str, stage: StageConfig, model: torch.nn.Module, ds: CartD
         for step, values in log.history:
             on_step(name, int(step), values)
     clock = _Clock(stage, state.get("seconds", 0.0))
-    batches = BatchStream(ds, stage.batch_size, seed, start=log.steps)
+    batches = BatchStream(ds, stage.batch_size, seed, start=log.steps, collate_fn=collate_fn)
     model.train()
     step = log.steps
     while not state.get("finished", False) and step < stage.steps:
@@ -255,19 +287,19 @@ def train_segnet(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str =
                        progress)
 
 
-def train_quarter(net: QuarterNet, ds: CartDataset, cfg: CartConfig, device: str = "cpu",
+def train_quarter(net: QuarterNet, clouds: FrontClouds, cfg: CartConfig, device: str = "cpu",
                   on_step: StepHook | None = None, progress: StageProgress | None = None
                   ) -> StageLog:
-    """The front classifier (``quarter.py``) on ``ds``'s clouds, movable flags and yaw; with
-    ``progress``, resumable (:func:`_stage_loop`)."""
+    """The front classifier (``quarter.py``) on ``clouds``; with ``progress``, resumable
+    (:func:`_stage_loop`)."""
     rng = np.random.default_rng([cfg.seed, 3])
 
     def step(batch: dict) -> dict[str, torch.Tensor]:
         b = _to(batch, device)
-        return quarter_terms(net, b["points"], b["point_movable"], batch_yaw(b), rng)
+        return quarter_terms(net, b["points"], b["point_movable"], b["yaw"], rng)
 
-    return _stage_loop("quarter", cfg.quarter_train, net, ds, cfg.seed + 2, rng, step,
-                       on_step, progress)
+    return _stage_loop("quarter", cfg.quarter_train, net, clouds, cfg.seed + 2, rng, step,
+                       on_step, progress, collate_fn=stack_items)
 
 
 @torch.no_grad()
@@ -424,8 +456,8 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
         if model.quarter is not None:
             say(f"cart: front classifier, {cfg.quarter_train.steps} steps of "
                 f"{cfg.quarter_train.batch_size}")
-            quarter_log = train_quarter(model.quarter, ds, cfg, device, hook,
-                                        progress("quarter")).to_dict()
+            quarter_log = train_quarter(model.quarter, FrontClouds(train_path, ds.rows), cfg,
+                                        device, hook, progress("quarter")).to_dict()
             say(f"cart: front classifier done in {quarter_log['seconds']:.0f} s")
         say(f"cart: Seg-Net, {cfg.seg_train.steps} steps of {cfg.seg_train.batch_size}")
         seg_log = train_segnet(model.segnet, seg_dataset(train_path, cfg), cfg, device,

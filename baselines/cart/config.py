@@ -292,11 +292,12 @@ def _default() -> CartConfig:
     # two stages run at once, one core each (stage_schedule "concurrent"), Seg-Net about 23 min
     # and Art-Net about 25 min on an idle machine; the caps keep a slower or busier machine
     # within 30 min (a cap that bites is recorded in the training log). The front classifier
-    # trains first in Seg-Net's process (about 3 min), so Seg-Net's cap is 3 min shorter.
+    # trains first in Seg-Net's process (about 3.5 min on a slow machine), so Seg-Net's cap
+    # is 4 min shorter.
     return CartConfig(
-        seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=24.0),
+        seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
-        quarter_train=StageConfig(steps=600, batch_size=16, lr=1e-3, max_minutes=3.0),
+        quarter_train=StageConfig(steps=1200, batch_size=16, lr=1e-3, max_minutes=4.0),
         yaw_refine=YawRefineConfig(method="quarter"),
         stage_schedule="concurrent",
         canonical_yaw=True,

@@ -33,9 +33,8 @@ import torch
 from baselines.cart.checkpoint import load_cart, save_cart
 from baselines.cart.config import CartConfig, recipe
 from baselines.cart.infer import CartModel
-from baselines.cart.quarter import pick_front
 from baselines.cart.train import FrontClouds, train_quarter
-from baselines.cart.yaw import plane_direction, refine_yaw, wrap_angle
+from baselines.cart.yaw import wrap_angle
 from cartbench.data import open_split
 from cartbench.data.torch_dataset import CartDataset
 from cartbench.errors import CartbenchError
@@ -79,11 +78,8 @@ def yaw_errors(model: CartModel, data: str, samples: int) -> dict[str, dict[str,
             with torch.no_grad():
                 seg = model.segnet(torch.as_tensor(pts)[None])
             prob, coarse = seg.movable_prob[0].numpy(), float(seg.yaw[0])
-            base = plane_direction(pts, prob)
-            picks = {"planes": refine_yaw(pts, prob, coarse),
-                     "quarter": pick_front(model.quarter, pts, prob,
-                                           coarse if base is None else base)}
-            for name, yaw in picks.items():
+            for name in out:
+                yaw = model.refined_yaw(pts, prob, coarse, name)
                 err = abs(float(wrap_angle(yaw - s.meta["yaw"])))
                 out[name][s.category].append(float(np.degrees(err)))
     return out

@@ -62,6 +62,8 @@ def run(weights: str, data: str, samples: int, yaw_source: str = "estimate",
     (degrees; empty unless the model canonicalises the yaw). ``yaw_source`` "true" turns the
     cloud by the file's yaw instead of Seg-Net's estimate."""
     model, _ = load_cart(weights)
+    if yaw_source == "true" and not model.cfg.canonical_yaw:
+        raise CartbenchError(f"{weights}: --yaw true needs a model trained with canonical_yaw")
     if refine is not None:
         model.cfg = model.cfg.with_overrides({"yaw_refine.method": refine})
     model.eval()
@@ -113,9 +115,6 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     try:
-        if args.yaw == "true" and not load_cart(args.weights)[0].cfg.canonical_yaw:
-            raise CartbenchError(f"{args.weights}: --yaw true needs a model trained with "
-                                 "canonical_yaw")
         groups, yaw_errors = run(args.weights, args.data, args.samples, args.yaw, args.refine)
     except CartbenchError as exc:
         raise SystemExit(f"cart_part_oracle: error: {exc}") from None

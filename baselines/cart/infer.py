@@ -26,6 +26,7 @@ from baselines.cart.quarter import QuarterNet, pick_front
 from baselines.cart.segnet import SegNet
 from baselines.cart.ttsa import PartJoint, adapt_motion
 from baselines.cart.yaw import plane_direction, refine_yaw, wrap_angle
+from cartbench.errors import CartbenchError
 
 
 @dataclass
@@ -149,15 +150,24 @@ class CartModel:
                                  self.cfg.cluster.radius, self.cfg.cluster.min_points)
         if out.yaw is None:
             return clusters, None
-        yaw = float(out.yaw[0])
-        method = self.cfg.yaw_refine.method
+        return clusters, self.refined_yaw(points, prob, float(out.yaw[0]))
+
+    def refined_yaw(self, points: np.ndarray, movable_prob: np.ndarray, coarse: float,
+                    method: str | None = None) -> float:
+        """Seg-Net's yaw vote ``coarse`` (rad) of the cloud ``points`` (N, 3) refined by
+        ``method`` (``cfg.yaw_refine.method`` when None; see :meth:`segment_and_yaw`), with
+        Seg-Net's ``movable_prob`` (N,)."""
+        method = self.cfg.yaw_refine.method if method is None else method
         if method == "planes":
-            yaw = refine_yaw(points, prob, yaw)
-        elif method == "quarter":
-            base = plane_direction(points, prob)
-            yaw = float(wrap_angle(pick_front(self.quarter, points, prob,
-                                              yaw if base is None else base)))
-        return clusters, yaw
+            return refine_yaw(points, movable_prob, coarse)
+        if method == "quarter":
+            if self.quarter is None:
+                raise CartbenchError("yaw refinement 'quarter' needs a model with the front "
+                                     "classifier (quarter_train.steps > 0)")
+            base = plane_direction(points, movable_prob)
+            return float(wrap_angle(pick_front(self.quarter, points, movable_prob,
+                                               coarse if base is None else base)))
+        return coarse
 
     def to_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:
         """Vectors or points (..., 3) of the sample frame in Art-Net's frame: turned by

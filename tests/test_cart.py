@@ -18,7 +18,7 @@ from baselines.cart.geometry import foot_on_axis, move_points, rodrigues, rotate
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
 from baselines.cart.segnet import SegNet, SegOutput
-from baselines.cart.ttsa import PartJoint, adapt_motion
+from baselines.cart.ttsa import PartJoint, adapt_motion, adapt_motion_by_sign
 from cartbench.data.torch_dataset import CartDataset, collate
 from cartbench.errors import CartbenchError
 
@@ -280,14 +280,68 @@ def test_ttsa_lowers_the_state_gap_on_a_fixed_case():
         assert torch.equal(p, q)
 
 
-def test_ttsa_with_a_real_segnet_keeps_its_weights():
+class _StateFromDistance(nn.Module):
+    """A stand-in Seg-Net whose per-point state is 0.2 + |y - 0.3|: lowest at y = 0.3."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.unused = nn.Parameter(torch.zeros(1))
+
+    def forward(self, points: torch.Tensor) -> SegOutput:
+        n = points.shape[1]
+        state = 0.2 + (points[..., 1] - 0.3).abs() + 0 * self.unused
+        return SegOutput(torch.zeros(1, n, 2), state, points * 0)
+
+
+def _leaf(n: int = 40) -> tuple[torch.Tensor, PartJoint]:
+    pts = torch.zeros(n + 10, 3)
+    pts[:n, 0] = torch.linspace(0.5, 1.0, n)  # a door leaf along +x, hinge on the z axis
+    return pts, PartJoint(torch.arange(n), True, torch.tensor([0.0, 0.0, 1.0]), torch.zeros(3),
+                          0.5)
+
+
+def test_sign_ttsa_steps_by_its_step_size_and_settles_at_the_target():
+    pts, part = _leaf()
+    # Mean y of the turned leaf is 0.75 sin(phi); the commanded state 0.5 is at asin(2/3).
+    res = adapt_motion_by_sign(_StateFromY(), pts, [part], [0.1], steps=10, rev_step_deg=2.0,
+                               pri_step=0.01)
+    # Ten steps of 2 degrees, each lowering the gap (asin(2/3) is 36 degrees away).
+    assert res.motion[0] == pytest.approx(0.1 + math.radians(20.0), abs=1e-6)
+    assert res.best_step == 10
+    assert all(a > b for a, b in zip(res.gaps[:-1], res.gaps[1:], strict=True))
+    assert res.gaps[0] == pytest.approx(0.5 - 0.75 * math.sin(0.1), abs=1e-5)
+    res = adapt_motion_by_sign(_StateFromY(), pts, [part], [0.1], steps=40, rev_step_deg=2.0,
+                               pri_step=0.01)
+    assert res.motion[0] == pytest.approx(math.asin(2 / 3), abs=math.radians(0.2))
+    assert res.gaps[res.best_step] == min(res.gaps)
+    # A prismatic part steps by pri_step D: the slab slides along +y towards y = 0.5.
+    slab = PartJoint(torch.arange(40), False, torch.tensor([0.0, 1.0, 0.0]), torch.zeros(3), 0.5)
+    res = adapt_motion_by_sign(_StateFromY(), pts, [slab], [0.0], steps=10, rev_step_deg=2.0,
+                               pri_step=0.01)
+    assert res.motion[0] == pytest.approx(0.1, abs=1e-6)
+
+
+def test_sign_ttsa_stops_in_the_gap_minimum_instead_of_passing_it():
+    pts, part = _leaf()
+    pts[:40, 0], pts[:40, 2] = 0.75, torch.linspace(0.0, 1.0, 40)  # an edge 0.75 from the hinge
+    part.target_state = 0.0  # never reached: the reading is lowest (0.2) at y = 0.3
+    res = adapt_motion_by_sign(_StateFromDistance(), pts, [part], [0.1], steps=40,
+                               rev_step_deg=5.0, pri_step=0.01)
+    assert res.motion[0] == pytest.approx(math.asin(0.3 / 0.75), abs=math.radians(0.3))
+    assert min(res.gaps) == pytest.approx(0.2, abs=0.005)
+
+
+@pytest.mark.parametrize("method", ["adam", "sign"])
+def test_ttsa_with_a_real_segnet_keeps_its_weights(method):
     torch.manual_seed(0)
-    cfg = recipe("tiny")
+    cfg = recipe("tiny").with_overrides({"ttsa.method": method})
     model = CartModel(cfg, 3).eval()
     pts = (torch.rand(200, 3) - 0.5).numpy()
     w0 = {k: v.clone() for k, v in model.segnet.state_dict().items()}
     ans = model.predict(pts, [(5, 2)], ttsa=True, ttsa_steps=3)
     assert len(ans.commands[0].ttsa_gaps) == 4
+    assert ans.commands[0].motion_before_ttsa == pytest.approx(
+        model.predict(pts, [(5, 2)], ttsa=False).commands[0].motion)
     for k, v in model.segnet.state_dict().items():
         assert torch.equal(v, w0[k]), k
     assert ans.point_part.shape == (200,) and ans.manipulated_points.shape == (200, 3)
@@ -303,6 +357,10 @@ def test_config_round_trip_and_overrides():
     assert changed.ttsa.steps == 3 and changed.cluster.radius == 0.05
     with pytest.raises(CartbenchError, match="unknown Cart setting 'ttsa.stepz'"):
         cfg.with_overrides({"ttsa.stepz": 3})
+    with pytest.raises(CartbenchError, match="ttsa.method must be one of adam, sign, got 'sgd'"):
+        cfg.with_overrides({"ttsa.method": "sgd"})
+    with pytest.raises(CartbenchError, match="ttsa.rev_step_deg and ttsa.pri_step must be > 0"):
+        cfg.with_overrides({"ttsa.pri_step": 0.0})
     with pytest.raises(CartbenchError, match="unknown Cart recipe"):
         recipe("huge")
 

@@ -143,19 +143,28 @@ def test_cart_no_ttsa_runs_on_a_cart_checkpoint_without_ttsa(trained, tiny_split
         predict("state-difference", data, tmp_path / "x.h5", checkpoint=trained)
 
 
-def test_resume_after_the_segnet_stage_skips_it(trained, tmp_path, tiny_split):
-    run = tmp_path / "run"
-    shutil.copytree(trained, run)
-    shutil.rmtree(run / "final")
-    (run / "checkpoints" / "latest.json").write_text(json.dumps({"name": "step-00000006"}))
-    rc = main(["train", "--method", "cart", "--data", str(tiny_split["train"]), "--out", str(run),
-               "--set", "recipe=tiny", "--set", f"overrides={QUICK}", "--resume",
-               "--no-progress"])
-    assert rc == 0
+def test_resume_after_the_segnet_stage_skips_it_and_keeps_its_logs(tmp_path, tiny_split):
     from baselines.cart.checkpoint import load_cart
 
+    # With the front classifier, whose log is written with Seg-Net's.
+    quick = json.dumps(json.loads(QUICK) | {"canonical_yaw": True, "quarter_train.steps": 3,
+                                             "quarter_train.batch_size": 2})
+    args = ["train", "--method", "cart", "--data", str(tiny_split["train"]), "--set",
+            "recipe=tiny", "--set", f"overrides={quick}", "--no-progress"]
+    whole = tmp_path / "whole"
+    assert main([*args, "--out", str(whole)]) == 0
+    _, whole_meta = load_cart(whole / "final" / "state" / "cart.pt")
+    run = tmp_path / "run"
+    shutil.copytree(whole, run)
+    shutil.rmtree(run / "final")
+    (run / "checkpoints" / "latest.json").write_text(json.dumps({"name": "step-00000006"}))
+    assert main([*args, "--out", str(run), "--resume"]) == 0
     _, meta = load_cart(run / "final" / "state" / "cart.pt")
-    assert meta["train_log"]["segnet"].get("resumed") is True
+    log, whole_log = meta["train_log"], whole_meta["train_log"]
+    assert log["segnet"].get("resumed") is True
+    assert log["segnet"]["steps"] == whole_log["segnet"]["steps"] == 6
+    assert log["quarter"] == whole_log["quarter"] and log["quarter"]["steps"] == 3
+    assert "resumed" not in whole_log["segnet"]
 
 
 def test_a_model_for_another_K_is_refused(trained):

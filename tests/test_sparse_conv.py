@@ -50,35 +50,50 @@ def test_submanifold_conv_matches_dense_conv3d_forward_and_backward():
     x = torch.randn(len(coords), 4, dtype=torch.float64, requires_grad=True)
     y = conv(x, h.levels[0])
     xd = _dense(coords, x.detach(), 2, G).requires_grad_(True)
-    yd = F.conv3d(xd, _dense_weight(conv.weight.detach(), 3), conv.bias.detach(), padding=1)
+    yd = F.conv3d(xd, _dense_weight(conv.weight, 3), conv.bias.detach(), padding=1)
     assert torch.allclose(y, _read(yd, coords), atol=1e-10)
     gy = torch.randn_like(y)
     (y * gy).sum().backward()
+    sparse_wgrad, conv.weight.grad = conv.weight.grad.clone(), None
     (_read(yd, coords) * gy).sum().backward()
     assert torch.allclose(x.grad, _read(xd.grad, coords), atol=1e-10)
+    assert torch.allclose(sparse_wgrad, conv.weight.grad, atol=1e-10)
 
 
-def test_down_and_inverse_conv_match_dense_strided_convs():
+def test_down_and_inverse_conv_match_dense_strided_convs_forward_and_backward():
     torch.manual_seed(0)
     coords = _random_sites(2)
     h = SparseHierarchy.build(coords, 2)
-    x = torch.randn(len(coords), 3, dtype=torch.float64)
+    x = torch.randn(len(coords), 3, dtype=torch.float64, requires_grad=True)
     down = SparseDownConv3d(3, 4).double()
     y = down(x, h.parent[0], h.child_offset[0], len(h.levels[1]))
-    yd = F.conv3d(_dense(coords, x, 2, G), _dense_weight(down.weight.detach(), 2),
-                  down.bias.detach(), stride=2)
+    xd = _dense(coords, x.detach(), 2, G).requires_grad_(True)
+    yd = F.conv3d(xd, _dense_weight(down.weight, 2), down.bias.detach(), stride=2)
     coarse = h.levels[1].coords
     assert torch.allclose(y, _read(yd, coarse), atol=1e-10)
+    gy = torch.randn_like(y)
+    (y * gy).sum().backward()
+    sparse_wgrad, down.weight.grad = down.weight.grad.clone(), None
+    (_read(yd, coarse) * gy).sum().backward()  # the dense weight is a view of down.weight
+    assert torch.allclose(x.grad, _read(xd.grad, coords), atol=1e-10)
+    assert torch.allclose(sparse_wgrad, down.weight.grad, atol=1e-10)
     # Every coarse site is the parent of at least one fine site, and no others exist.
     assert len(coarse) == len(torch.unique(torch.div(coords, torch.tensor([1, 2, 2, 2]),
                                                      rounding_mode="floor"), dim=0))
 
     up = SparseInverseConv3d(4, 3).double()
-    z = torch.randn(len(coarse), 4, dtype=torch.float64)
+    z = torch.randn(len(coarse), 4, dtype=torch.float64, requires_grad=True)
     out = up(z, h.parent[0], h.child_offset[0])
-    wt = up.weight.detach().reshape(2, 2, 2, 4, 3).permute(3, 4, 0, 1, 2)  # (Cin, Cout, 2,2,2)
-    outd = F.conv_transpose3d(_dense(coarse, z, 2, G // 2), wt, up.bias.detach(), stride=2)
+    wt = up.weight.reshape(2, 2, 2, 4, 3).permute(3, 4, 0, 1, 2)  # (Cin, Cout, 2,2,2)
+    zd = _dense(coarse, z.detach(), 2, G // 2).requires_grad_(True)
+    outd = F.conv_transpose3d(zd, wt, up.bias.detach(), stride=2)
     assert torch.allclose(out, _read(outd, coords), atol=1e-10)
+    go = torch.randn_like(out)
+    (out * go).sum().backward()
+    sparse_wgrad, up.weight.grad = up.weight.grad.clone(), None
+    (_read(outd, coords) * go).sum().backward()
+    assert torch.allclose(z.grad, _read(zd.grad, coarse), atol=1e-10)
+    assert torch.allclose(sparse_wgrad, up.weight.grad, atol=1e-10)
 
 
 def test_voxelize_bins_points_and_means_are_exact():

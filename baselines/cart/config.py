@@ -129,12 +129,32 @@ class QuarterConfig:
             raise ValueError(f"quarter.label_flip must be in [0, 1], got {self.label_flip!r}")
 
 
+TTSA_METHODS = ("adam", "sign")
+
+
 @dataclass(frozen=True)
 class TTSAConfig:
-    """Test-time State Adaptation: gradient steps and Adam learning rate on the motion head."""
+    """Test-time State Adaptation (``ttsa.py``). ``method``: ``"adam"`` takes ``steps`` Adam
+    steps of learning rate ``lr`` on a copy of the whole motion head (the paper's Eq. 6 as
+    written); ``"sign"`` takes ``steps`` steps of the voted motion against the sign of the
+    state gap's gradient, ``rev_step_deg`` degrees (revolute) or ``pri_step`` D (prismatic),
+    halved after a step that does not lower the gap (a Departure, README.md)."""
 
     steps: int = 10
     lr: float = 1e-3
+    method: str = "adam"
+    rev_step_deg: float = 2.0
+    pri_step: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.method not in TTSA_METHODS:
+            raise ValueError(f"ttsa.method must be one of {', '.join(TTSA_METHODS)}, got "
+                             f"{self.method!r}")
+        if int(self.steps) < 0:
+            raise ValueError(f"ttsa.steps must be >= 0, got {self.steps!r}")
+        if not (float(self.rev_step_deg) > 0 and float(self.pri_step) > 0):
+            raise ValueError(f"ttsa.rev_step_deg and ttsa.pri_step must be > 0, got "
+                             f"{self.rev_step_deg!r} and {self.pri_step!r}")
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from baselines.cart.config import CartConfig
 from baselines.cart.geometry import move_points, rotate_z
 from baselines.cart.quarter import QuarterNet, pick_front
 from baselines.cart.segnet import SegNet
-from baselines.cart.ttsa import PartJoint, adapt_motion
+from baselines.cart.ttsa import PartJoint, adapt_motion, adapt_motion_by_sign
 from baselines.cart.yaw import plane_direction, refine_yaw, wrap_angle
 from cartbench.errors import CartbenchError
 
@@ -214,10 +214,17 @@ class CartModel:
         if ttsa and commands:
             steps = self.cfg.ttsa.steps if ttsa_steps is None else int(ttsa_steps)
             lr = self.cfg.ttsa.lr if ttsa_lr is None else float(ttsa_lr)
-            feats = [fused[0, c].index_select(0, p.index) for c, p in enumerate(parts)]
             with torch.enable_grad():
-                res = adapt_motion(self.segnet, self.artnet.motion_head, pts, feats, parts,
-                                   steps, lr)
+                if self.cfg.ttsa.method == "sign":
+                    res = adapt_motion_by_sign(self.segnet, pts, parts,
+                                               [a.motion for a in answers], steps,
+                                               self.cfg.ttsa.rev_step_deg,
+                                               self.cfg.ttsa.pri_step)
+                else:
+                    feats = [fused[0, c].index_select(0, p.index)
+                             for c, p in enumerate(parts)]
+                    res = adapt_motion(self.segnet, self.artnet.motion_head, pts, feats,
+                                       parts, steps, lr)
             for a, m in zip(answers, res.motion, strict=True):
                 a.motion = float(m)
                 a.ttsa_gaps = res.gaps

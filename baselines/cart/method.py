@@ -10,8 +10,10 @@ the ``ttsa`` setting. Settings (``--set KEY=VALUE``):
   ``{"seg_train.steps": 200, "cluster.radius": 0.04}``; with a checkpoint (``predict``) only
   the inference-time ``cluster.*``, ``vote.*``, ``yaw_refine.*`` and ``ttsa.*`` may differ from
   the checkpoint's;
-- ``ttsa``: adapt the motion head at test time; ``ttsa_steps``, ``ttsa_lr``: None = the
-  recipe's values;
+- ``ttsa``: adapt the motion at test time; ``ttsa_steps``, ``ttsa_lr``: None = the
+  recipe's values (``ttsa_lr`` is Adam's, for ``ttsa.method = "adam"``); the method and the
+  sign steps' sizes are ``overrides`` ``ttsa.method``, ``ttsa.rev_step_deg``,
+  ``ttsa.pri_step``;
 - ``progress_every``: optimiser steps between two saves of a training stage's state.
 
 ``--epochs E`` sets both stages to ``E`` passes over the training file (their wall-clock caps
@@ -142,18 +144,23 @@ class CartMethod(Predictor):
             glob = step if stage == "segnet" else seg_steps + step
             run.log(glob, 0, **(empty | {prefix + k: v for k, v in values.items()}))
 
-        def after_segnet(model: CartModel, seg_log: dict) -> None:
+        def after_segnet(model: CartModel, logs: dict) -> None:
             self.model, self._segnet_done = model, True
             self.meta = {"train_fingerprint": run.train_info.fingerprint,
                          "num_points": int(run.train_info.num_points),
-                         "train_log": {"segnet": seg_log}}
+                         "train_log": dict(logs)}
             run.checkpoint(seg_steps, 0)
 
         resume_model = self.model if self._segnet_done else None
+        # A run resumed after its Seg-Net checkpoint keeps that checkpoint's stage logs.
+        earlier = dict(self.meta.get("train_log", {})) if resume_model is not None else {}
         model, log = train_cart(train_path, cfg, device=run.device, on_step=on_step,
                                 model=resume_model, after_segnet=after_segnet,
                                 progress_dir=Path(run.out_dir) / PROGRESS_FOLDER,
                                 progress_every=every)
+        if log["segnet"].get("resumed") and isinstance(earlier.get("segnet"), dict):
+            log = ({"quarter": earlier["quarter"]} if "quarter" in earlier else {}) | log
+            log["segnet"] = earlier["segnet"] | {"resumed": True}
         self.model = model
         self.meta = {"train_fingerprint": run.train_info.fingerprint,
                      "num_points": int(run.train_info.num_points), "train_log": log}

@@ -426,10 +426,11 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
     then Art-Net on its clusters;
     ``"concurrent"`` trains both at once (:mod:`baselines.cart.concurrent`), Art-Net on the
     ground-truth parts. ``model``: a model whose Seg-Net is already trained (a resumed run);
-    Seg-Net training is then skipped and Art-Net trains here. ``after_segnet(model, seg_log)``
-    is called once Seg-Net is trained (the predictor checkpoints there). ``progress_dir``: a
-    folder where each stage saves its state every ``progress_every`` steps
-    (:mod:`baselines.cart.progress`) and resumes from what it finds there.
+    Seg-Net training is then skipped and Art-Net trains here. ``after_segnet(model, logs)``
+    is called once Seg-Net is trained (the predictor checkpoints there); ``logs`` holds the
+    ``"segnet"`` stage's log and, with the front classifier, its ``"quarter"`` log.
+    ``progress_dir``: a folder where each stage saves its state every ``progress_every``
+    steps (:mod:`baselines.cart.progress`) and resumes from what it finds there.
     """
     torch.manual_seed(cfg.seed)
     ds = CartDataset(train_path)
@@ -464,7 +465,8 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
                                hook, progress("segnet")).to_dict()
         say(f"cart: Seg-Net done in {seg_log['seconds']:.0f} s")
         if after_segnet is not None:
-            after_segnet(model, seg_log)
+            after_segnet(model, ({} if quarter_log is None else {"quarter": quarter_log})
+                         | {"segnet": seg_log})
         return seg_log
 
     mask_seconds = 0.0

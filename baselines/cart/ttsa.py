@@ -10,11 +10,19 @@ by its ``motion_sign`` when the vote was sign-consistent, so the voted axis and 
 motion stay a matching pair). The gap is re-measured after the last step; the motions with
 the smallest measured gap are returned (``keep_best``; the gap needs no labels). Nothing
 outside the copy changes, so each sample adapts from the trained head.
+
+:func:`adapt_motion_by_sign` (``ttsa.method = "sign"``, a Departure) takes the same loss but
+moves each voted motion by a fixed step against the sign of its gradient, halving the step
+after a step that does not lower the gap: Adam's normalised steps keep their size where
+Seg-Net's reading is flat, and carried the motion past the joint's range.
 """
 
 from __future__ import annotations
 
 import copy
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import torch
@@ -71,24 +79,35 @@ def part_motion(head: nn.Module, fused: torch.Tensor, part: PartJoint) -> torch.
     return m.mean()
 
 
+@contextmanager
+def _frozen(segnet: SegNet) -> Iterator[None]:
+    """Seg-Net in eval mode without parameter gradients, restored afterwards."""
+    was_training = segnet.training
+    flags = [p.requires_grad for p in segnet.parameters()]
+    segnet.eval()
+    for p in segnet.parameters():
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p, f in zip(segnet.parameters(), flags, strict=True):
+            p.requires_grad_(f)
+        segnet.train(was_training)
+
+
 def adapt_motion(segnet: SegNet, motion_head: nn.Module, points: torch.Tensor,
                  fused: list[torch.Tensor], parts: list[PartJoint], steps: int, lr: float,
                  keep_best: bool = True) -> TTSAResult:
-    """Adapt a copy of ``motion_head`` on one cloud ``points`` (N, 3).
+    """Adapt a copy of ``motion_head`` on one cloud ``points`` (N, 3) by Adam steps.
 
     ``fused[c]`` (M_c, F) are the fused features of command c's part points (detached).
     """
     head = copy.deepcopy(motion_head).train(False)
     for p in head.parameters():
         p.requires_grad_(True)
-    was_training = segnet.training
-    segnet.eval()
-    flags = [p.requires_grad for p in segnet.parameters()]
-    for p in segnet.parameters():
-        p.requires_grad_(False)
     opt = torch.optim.Adam(head.parameters(), lr=lr)
     history: list[tuple[float, list[float]]] = []
-    try:
+    with _frozen(segnet):
         for step in range(steps + 1):
             motions = [part_motion(head, f, p) for f, p in zip(fused, parts, strict=True)]
             if step == steps:
@@ -101,10 +120,46 @@ def adapt_motion(segnet: SegNet, motion_head: nn.Module, points: torch.Tensor,
             opt.zero_grad()
             gap.backward()
             opt.step()
-    finally:
-        for p, f in zip(segnet.parameters(), flags, strict=True):
-            p.requires_grad_(f)
-        segnet.train(was_training)
     gaps = [g for g, _ in history]
     best = min(range(len(gaps)), key=lambda i: (gaps[i], -i)) if keep_best else len(gaps) - 1
     return TTSAResult(history[best][1], gaps, best)
+
+
+def adapt_motion_by_sign(segnet: SegNet, points: torch.Tensor, parts: list[PartJoint],
+                         motions: list[float], steps: int, rev_step_deg: float,
+                         pri_step: float) -> TTSAResult:
+    """Refine the voted ``motions`` (rad or D, one per part) on one cloud ``points`` (N, 3).
+
+    Each step moves every part's motion by its step size against the sign of the state gap's
+    gradient (``rev_step_deg`` degrees for a revolute part, ``pri_step`` D for a prismatic
+    one). A step that lowers the mean gap is kept; one that does not is undone and the step
+    sizes are halved, so the motion settles in the first local minimum of the gap it meets
+    instead of drifting where Seg-Net's reading is flat. Equivalent to steps on the motion
+    head's output bias, one per part; ``gaps`` lists every evaluated set, initial first.
+    """
+    size = torch.tensor([math.radians(rev_step_deg) if p.revolute else pri_step
+                         for p in parts], dtype=points.dtype, device=points.device)
+
+    def gap_and_grad(phi: torch.Tensor, need_grad: bool = True
+                     ) -> tuple[float, torch.Tensor | None]:
+        if not need_grad:
+            with torch.no_grad():
+                return float(state_gap(segnet, points, parts, list(phi.unbind()))), None
+        phi = phi.detach().requires_grad_(True)
+        gap = state_gap(segnet, points, parts, list(phi.unbind()))
+        (grad,) = torch.autograd.grad(gap, phi)
+        return float(gap.detach()), grad
+
+    phi = torch.tensor(motions, dtype=points.dtype, device=points.device)
+    with _frozen(segnet):
+        best_gap, grad = gap_and_grad(phi)
+        gaps, best = [best_gap], 0
+        for step in range(steps):
+            trial = phi - size * torch.sign(grad)
+            gap, trial_grad = gap_and_grad(trial, need_grad=step < steps - 1)
+            gaps.append(gap)
+            if gap < best_gap:
+                phi, best_gap, grad, best = trial, gap, trial_grad, len(gaps) - 1
+            else:
+                size = size / 2
+    return TTSAResult([float(m) for m in phi], gaps, best)

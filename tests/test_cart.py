@@ -357,6 +357,10 @@ def test_config_round_trip_and_overrides():
     assert changed.ttsa.steps == 3 and changed.cluster.radius == 0.05
     with pytest.raises(CartbenchError, match="unknown Cart setting 'ttsa.stepz'"):
         cfg.with_overrides({"ttsa.stepz": 3})
+    assert cfg.ttsa.method == "sign"
+    legacy = cfg.to_dict()
+    del legacy["ttsa"]["method"]  # a configuration stored before ttsa.method existed
+    assert CartConfig.from_dict(legacy).ttsa.method == "adam"
     with pytest.raises(CartbenchError, match="ttsa.method must be one of adam, sign, got 'sgd'"):
         cfg.with_overrides({"ttsa.method": "sgd"})
     with pytest.raises(CartbenchError, match="ttsa.rev_step_deg and ttsa.pri_step must be > 0"):

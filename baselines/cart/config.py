@@ -19,6 +19,8 @@ AXIS_VOTES = ("mean", "principal")
 STAGE_SCHEDULES = ("sequential", "concurrent")
 #: What a stored configuration that predates ``artnet.axis_loss`` was trained with.
 LEGACY_AXIS_LOSS = "signed"
+#: The TTSA a stored configuration that predates ``ttsa.method`` ran (so its results rebuild).
+LEGACY_TTSA_METHOD = "adam"
 
 
 @dataclass(frozen=True)
@@ -134,15 +136,16 @@ TTSA_METHODS = ("adam", "sign")
 
 @dataclass(frozen=True)
 class TTSAConfig:
-    """Test-time State Adaptation (``ttsa.py``). ``method``: ``"adam"`` takes ``steps`` Adam
-    steps of learning rate ``lr`` on a copy of the whole motion head (the paper's Eq. 6 as
-    written); ``"sign"`` takes ``steps`` steps of the voted motion against the sign of the
-    state gap's gradient, ``rev_step_deg`` degrees (revolute) or ``pri_step`` D (prismatic),
-    halved after a step that does not lower the gap (a Departure, README.md)."""
+    """Test-time State Adaptation (``ttsa.py``). ``method``: ``"sign"`` (the default since the
+    eighth session; a Departure, README.md) takes ``steps`` steps of the voted motion against
+    the sign of the state gap's gradient, ``rev_step_deg`` degrees (revolute) or ``pri_step``
+    D (prismatic), halved after a step that does not lower the gap; ``"adam"`` takes
+    ``steps`` Adam steps of learning rate ``lr`` on a copy of the whole motion head (Eq. 6 as
+    the paper writes it, and what a stored configuration without ``method`` means)."""
 
     steps: int = 10
     lr: float = 1e-3
-    method: str = "adam"
+    method: str = "sign"
     rev_step_deg: float = 2.0
     pri_step: float = 0.01
 
@@ -245,6 +248,8 @@ class CartConfig:
         d = dict(d)
         if isinstance(d.get("artnet"), dict) and "axis_loss" not in d["artnet"]:
             d["artnet"] = {**d["artnet"], "axis_loss": LEGACY_AXIS_LOSS}
+        if isinstance(d.get("ttsa"), dict) and "method" not in d["ttsa"]:
+            d["ttsa"] = {**d["ttsa"], "method": LEGACY_TTSA_METHOD}
         try:
             return _build(cls, d)
         except (TypeError, ValueError) as exc:
@@ -368,6 +373,7 @@ def recipe(name: str) -> CartConfig:
     return RECIPES[name]()
 
 
-__all__ = ["AXIS_LOSSES", "AXIS_VOTES", "YAW_REFINES", "ArtNetConfig", "CartConfig",
-           "ClusterConfig", "LEGACY_AXIS_LOSS", "QuarterConfig", "RECIPES", "SegNetConfig",
-           "StageConfig", "TTSAConfig", "VoteConfig", "YawRefineConfig", "recipe", "replace"]
+__all__ = ["AXIS_LOSSES", "AXIS_VOTES", "TTSA_METHODS", "YAW_REFINES", "ArtNetConfig",
+           "CartConfig", "ClusterConfig", "LEGACY_AXIS_LOSS", "LEGACY_TTSA_METHOD",
+           "QuarterConfig", "RECIPES", "SegNetConfig", "StageConfig", "TTSAConfig",
+           "VoteConfig", "YawRefineConfig", "recipe", "replace"]

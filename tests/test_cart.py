@@ -13,7 +13,7 @@ from torch import nn
 from baselines.cart.artnet import ArtNet, ArtOutput
 from baselines.cart.checkpoint import load_cart, save_cart
 from baselines.cart.clustering import cluster_parts
-from baselines.cart.config import CartConfig, recipe
+from baselines.cart.config import CartConfig, ClusterConfig, recipe
 from baselines.cart.geometry import foot_on_axis, move_points, rodrigues, rotate_z
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
@@ -246,6 +246,44 @@ def test_clustering_recovers_known_parts():
     assert set(cl.part_of_point(points, near_part2).tolist()) <= set(np.nonzero(gt > 0)[0])
 
 
+def test_clustering_absorbs_small_fragments_near_a_kept_part():
+    rng = np.random.default_rng(1)
+    big_c, small_c = np.array([0.3, 0.0, 0.0]), np.array([-0.3, 0.0, 0.0])
+    big = big_c + rng.normal(scale=0.05, size=(60, 3))
+    small = small_c + rng.normal(scale=0.05, size=(40, 3))
+    near = np.array([[0.3, 0.3, 0.0]] * 6)  # shifted 0.04 D from the big part's centre
+    far = np.array([[0.0, 0.5, 0.5]] * 6)  # shifted far from every part
+    points = np.concatenate([big, small, near, far])
+    offset = np.concatenate([big_c - big, small_c - small,
+                             big_c + [0.0, 0.04, 0.0] - near, np.zeros((6, 3))])
+    state = np.zeros(len(points))
+    prob = np.full(len(points), 0.9)
+    plain = cluster_parts(points, prob, offset, state, radius=0.03, min_points=16)
+    assert plain.size.tolist() == [60, 40]
+    assert (plain.labels[100:] == 0).all()
+    cl = cluster_parts(points, prob, offset, state, radius=0.03, min_points=16,
+                       absorb_radius=0.05)
+    assert cl.size.tolist() == [66, 40]
+    assert (cl.labels[100:106] == 1).all() and (cl.labels[106:] == 0).all()
+    assert np.array_equal(cl.labels[:100], plain.labels[:100])
+    # Labels follow the sizes after absorbing: 25 fragment points make the small part bigger.
+    frag = np.array([[-0.3, 0.3, 0.0]] * 25)
+    pts2 = np.concatenate([big, small, frag])
+    off2 = np.concatenate([big_c - big, small_c - small, small_c + [0.0, 0.04, 0.0] - frag])
+    args = (pts2, np.full(len(pts2), 0.9), off2, np.zeros(len(pts2)))
+    assert cluster_parts(*args, radius=0.03, min_points=30).size.tolist() == [60, 40]
+    cl2 = cluster_parts(*args, radius=0.03, min_points=30, absorb_radius=0.05)
+    assert cl2.size.tolist() == [65, 60]
+    assert (cl2.labels[60:] == 1).all() and (cl2.labels[:60] == 2).all()
+
+
+def test_cluster_config_checks_its_values():
+    with pytest.raises(ValueError, match="absorb_radius must be >= 0"):
+        ClusterConfig(absorb_radius=-0.01)
+    with pytest.raises(ValueError, match="cluster.radius must be > 0"):
+        ClusterConfig(radius=0.0)
+
+
 class _StateFromY(nn.Module):
     """A stand-in Seg-Net whose per-point state is the point's y coordinate."""
 
@@ -361,6 +399,10 @@ def test_config_round_trip_and_overrides():
     legacy = cfg.to_dict()
     del legacy["ttsa"]["method"]  # a configuration stored before ttsa.method existed
     assert CartConfig.from_dict(legacy).ttsa.method == "adam"
+    del legacy["cluster"]["absorb_radius"]  # stored before cluster.absorb_radius existed
+    assert CartConfig.from_dict(legacy).cluster.absorb_radius == 0.0
+    with pytest.raises(CartbenchError, match="cluster.absorb_radius must be >= 0"):
+        cfg.with_overrides({"cluster.absorb_radius": -1.0})
     with pytest.raises(CartbenchError, match="ttsa.method must be one of adam, sign, got 'sgd'"):
         cfg.with_overrides({"ttsa.method": "sgd"})
     with pytest.raises(CartbenchError, match="ttsa.rev_step_deg and ttsa.pri_step must be > 0"):

@@ -3,7 +3,10 @@
 Movable points (movable probability > 0.5) are shifted by their predicted offsets towards their
 part centroid; points whose shifted positions lie within ``radius`` (D) of each other are
 linked, and breadth-first search over those links (connected components of the radius graph)
-forms the clusters. Clusters with fewer than ``min_points`` points are dropped to static.
+forms the clusters. Clusters with fewer than ``min_points`` points are dropped to static,
+unless ``absorb_radius`` > 0: then each of their points joins the kept cluster whose nearest
+shifted point lies within ``absorb_radius`` (D) of its own shifted position (an option, not
+the paper's; README.md "Clustering at inference").
 Labels are 1..M ordered by decreasing size (ties: smallest point index first), so they are
 deterministic. Each part's state is the median of its points' predicted states; its
 confidence is the mean movable probability of its points.
@@ -51,7 +54,8 @@ class Clusters:
 
 
 def cluster_parts(points: np.ndarray, movable_prob: np.ndarray, offset: np.ndarray,
-                  state: np.ndarray, radius: float, min_points: int) -> Clusters:
+                  state: np.ndarray, radius: float, min_points: int,
+                  absorb_radius: float = 0.0) -> Clusters:
     """Cluster one cloud: ``points`` (N, 3), ``movable_prob`` (N,), ``offset`` (N, 3),
     ``state`` (N,) (all Seg-Net outputs, D)."""
     n = len(points)
@@ -65,6 +69,10 @@ def cluster_parts(points: np.ndarray, movable_prob: np.ndarray, offset: np.ndarr
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
     _, comp = connected_components(graph, directed=False)
     sizes = np.bincount(comp)
+    big = np.flatnonzero(sizes >= min_points)
+    if absorb_radius > 0 and 0 < len(big) < len(sizes):
+        comp = _absorb(shifted, comp, big, absorb_radius)
+        sizes = np.bincount(comp, minlength=len(sizes))
     first = np.full(len(sizes), m)
     np.minimum.at(first, comp, np.arange(m))
     keep = [c for c in np.lexsort((first, -sizes)) if sizes[c] >= min_points]
@@ -76,3 +84,18 @@ def cluster_parts(points: np.ndarray, movable_prob: np.ndarray, offset: np.ndarr
         confs.append(float(np.mean(movable_prob[rows])))
         counts.append(len(rows))
     return Clusters(labels, np.asarray(states), np.asarray(confs), np.asarray(counts, np.int64))
+
+
+def _absorb(shifted: np.ndarray, comp: np.ndarray, keep: np.ndarray,
+            absorb_radius: float) -> np.ndarray:
+    """``comp`` with the points of dropped components moved to the kept component of their
+    nearest kept shifted point, where that point is within ``absorb_radius`` (D)."""
+    kept = np.isin(comp, keep)
+    dropped = np.flatnonzero(~kept)
+    anchors = np.flatnonzero(kept)
+    dist, near = cKDTree(shifted[anchors]).query(shifted[dropped],
+                                                 distance_upper_bound=absorb_radius)
+    hit = np.isfinite(dist)
+    out = comp.copy()
+    out[dropped[hit]] = comp[anchors[near[hit]]]
+    return out

@@ -17,6 +17,8 @@ AXIS_LOSSES = ("signed", "sign_agnostic", "upward")
 AXIS_VOTES = ("mean", "principal")
 #: How the two training stages are scheduled (see :class:`CartConfig`).
 STAGE_SCHEDULES = ("sequential", "concurrent")
+#: How Art-Net's training epochs draw the clouds (see :class:`CartConfig`).
+ART_BALANCES = ("none", "columns")
 #: What a stored configuration that predates ``artnet.axis_loss`` was trained with.
 LEGACY_AXIS_LOSS = "signed"
 #: The TTSA a stored configuration that predates ``ttsa.method`` ran (so its results rebuild).
@@ -70,10 +72,21 @@ class ArtNetConfig:
 
 @dataclass(frozen=True)
 class ClusterConfig:
-    """Part clustering: BFS radius on offset-shifted movable points, smallest kept cluster."""
+    """Part clustering: BFS ``radius`` (D) on offset-shifted movable points, smallest kept
+    cluster ``min_points``; ``absorb_radius`` (D, 0 = off, the paper's) lets the points of a
+    smaller cluster join the nearest kept one instead of becoming static."""
 
     radius: float = 0.03
     min_points: int = 16
+    absorb_radius: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not float(self.radius) > 0.0 or int(self.min_points) < 1:
+            raise ValueError(f"cluster.radius must be > 0 and cluster.min_points >= 1, got "
+                             f"{self.radius!r} and {self.min_points!r}")
+        if not float(self.absorb_radius) >= 0.0:
+            raise ValueError(f"cluster.absorb_radius must be >= 0 (0 = off), got "
+                             f"{self.absorb_radius!r}")
 
 
 @dataclass(frozen=True)
@@ -194,6 +207,11 @@ class CartConfig:
     #: a random node, at most ``art_max_commands`` per cloud).
     art_commands: str = "given"
     art_max_commands: int = 6
+    #: How Art-Net's epochs draw the training clouds: ``"none"`` (each once, the paper's and
+    #: what older checkpoints mean) or ``"columns"`` (README.md "Column-balanced Art-Net
+    #: epochs": a cloud whose Table-1 column, category and joint type, is rare is repeated
+    #: about ``n_max / n`` times).
+    art_balance: str = "none"
     #: Seg-Net articulation augmentation: the probability that each movable part of a training
     #: cloud is moved rigidly to a random state (``articulate.py``; 0 = the file's clouds only).
     seg_articulation_prob: float = 0.0
@@ -219,6 +237,9 @@ class CartConfig:
         if self.art_commands not in ("given", "all_parts"):
             raise ValueError(f"art_commands must be 'given' or 'all_parts', got "
                              f"{self.art_commands!r}")
+        if self.art_balance not in ART_BALANCES:
+            raise ValueError(f"art_balance must be one of {', '.join(ART_BALANCES)}, got "
+                             f"{self.art_balance!r}")
         if int(self.art_max_commands) < 1:
             raise ValueError(f"art_max_commands must be >= 1, got {self.art_max_commands!r}")
         if self.stage_schedule not in STAGE_SCHEDULES:
@@ -318,8 +339,10 @@ def _default() -> CartConfig:
     # and Art-Net about 25 min on an idle machine; the caps keep a slower or busier machine
     # within 30 min (a cap that bites is recorded in the training log). The front classifier
     # trains first in Seg-Net's process (about 3.5 min on a slow machine), so Seg-Net's cap
-    # is 4 min shorter.
+    # is 4 min shorter. The clustering was chosen on the default preset's validation split
+    # (2048 points, parts of at least 64): README.md "Clustering at inference".
     return CartConfig(
+        cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15),
         seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
         quarter_train=StageConfig(steps=1200, batch_size=16, lr=1e-3, max_minutes=4.0),
@@ -373,7 +396,8 @@ def recipe(name: str) -> CartConfig:
     return RECIPES[name]()
 
 
-__all__ = ["AXIS_LOSSES", "AXIS_VOTES", "TTSA_METHODS", "YAW_REFINES", "ArtNetConfig",
+__all__ = ["ART_BALANCES", "AXIS_LOSSES", "AXIS_VOTES", "TTSA_METHODS", "YAW_REFINES",
+           "ArtNetConfig",
            "CartConfig", "ClusterConfig", "LEGACY_AXIS_LOSS", "LEGACY_TTSA_METHOD",
            "QuarterConfig", "RECIPES", "SegNetConfig", "StageConfig", "TTSAConfig",
            "VoteConfig", "YawRefineConfig", "recipe", "replace"]

@@ -147,7 +147,8 @@ class CartModel:
         prob = out.movable_prob[0].cpu().numpy()
         clusters = cluster_parts(np.asarray(points, np.float64), prob,
                                  out.offset[0].cpu().numpy(), out.state[0].cpu().numpy(),
-                                 self.cfg.cluster.radius, self.cfg.cluster.min_points)
+                                 self.cfg.cluster.radius, self.cfg.cluster.min_points,
+                                 self.cfg.cluster.absorb_radius)
         if out.yaw is None:
             return clusters, None
         return clusters, self.refined_yaw(points, prob, float(out.yaw[0]))

@@ -83,18 +83,27 @@ class BatchStream:
     batches of a resumed stage reads no sample."""
 
     def __init__(self, ds: CartDataset, batch_size: int, seed: int, start: int = 0,
-                 collate_fn: Callable[[list[dict]], dict] = collate) -> None:
+                 collate_fn: Callable[[list[dict]], dict] = collate,
+                 pool: np.ndarray | None = None) -> None:
         if len(ds) == 0:
             raise CartbenchError(f"{ds.path}: no training samples")
         self.ds, self.seed, self.collate_fn = ds, int(seed), collate_fn
-        self.batch_size = min(int(batch_size), len(ds))
-        self.epoch, self.position = divmod(int(start), len(ds) // self.batch_size)
+        #: The rows an epoch draws, each once (None: every row of ``ds`` once); see
+        #: :func:`column_balanced_rows`.
+        self.pool = None if pool is None else np.asarray(pool, np.int64)
+        size = len(ds) if self.pool is None else len(self.pool)
+        self.batch_size = min(int(batch_size), size)
+        self.epoch, self.position = divmod(int(start), size // self.batch_size)
         self._order = self._epoch_order(self.epoch)
 
     def _epoch_order(self, epoch: int) -> list[list[int]]:
         g = torch.Generator().manual_seed(self.seed * 1000 + epoch)
-        return list(DataLoader(range(len(self.ds)), batch_size=self.batch_size, shuffle=True,
-                               generator=g, collate_fn=list, drop_last=True))
+        size = len(self.ds) if self.pool is None else len(self.pool)
+        order = list(DataLoader(range(size), batch_size=self.batch_size, shuffle=True,
+                                generator=g, collate_fn=list, drop_last=True))
+        if self.pool is None:
+            return order
+        return [[int(self.pool[j]) for j in b] for b in order]
 
     def __iter__(self) -> BatchStream:
         return self
@@ -106,6 +115,37 @@ class BatchStream:
         idx = self._order[self.position]
         self.position += 1
         return self.collate_fn([self.ds[i] for i in idx])
+
+
+def balanced_repeats(row_columns: list[set[str]]) -> np.ndarray:
+    """How often each row is drawn in one balanced epoch: ``max(1, round(n_max / n))``, where
+    ``n`` is the number of rows holding the row's column (its rarest one if it holds several)
+    and ``n_max`` the count of the most common column; 1 for a row with no column."""
+    count: dict[str, int] = {}
+    for cols in row_columns:
+        for c in cols:
+            count[c] = count.get(c, 0) + 1
+    if not count:
+        return np.ones(len(row_columns), np.int64)
+    n_max = max(count.values())
+    return np.array([max((max(1, round(n_max / count[c])) for c in cols), default=1)
+                     for cols in row_columns], np.int64)
+
+
+def column_balanced_rows(path: str | os.PathLike) -> np.ndarray:
+    """The rows of a labelled split file for one balanced Art-Net epoch, ascending, each
+    repeated as :func:`balanced_repeats` says for its Table-1 columns (category and
+    commanded joint type)."""
+    with open_split(path) as f:
+        if not f.has_labels:
+            raise CartbenchError(f"{path}: expected a labelled training file (art_balance "
+                                 f"'columns' reads the commands' joint types)")
+        category = f.table("samples")["category"]
+        cmd = f.table("commands")
+    row_columns: list[set[str]] = [set() for _ in range(len(category))]
+    for r, j in zip(cmd["sample_row"], cmd["joint_type"], strict=True):
+        row_columns[int(r)].add(f"{category[int(r)]}/{int(j)}")
+    return np.repeat(np.arange(len(category)), balanced_repeats(row_columns))
 
 
 class FrontClouds:
@@ -228,7 +268,8 @@ def _stage_loop(name: str, stage: StageConfig, model: torch.nn.Module, ds: CartD
                 seed: int, rng: np.random.Generator,
                 step_fn: Callable[[dict], dict[str, torch.Tensor]],
                 on_step: StepHook | None, progress: StageProgress | None = None,
-                collate_fn: Callable[[list[dict]], dict] = collate) -> StageLog:
+                collate_fn: Callable[[list[dict]], dict] = collate,
+                pool: np.ndarray | None = None) -> StageLog:
     """Adam over ``stage.steps`` steps (or until the cap). With ``progress`` the stage's state
     is saved every ``progress.every`` steps and at the end, and a saved state is resumed
     from: its loss history is replayed through ``on_step`` first, then training goes on."""
@@ -239,7 +280,8 @@ def _stage_loop(name: str, stage: StageConfig, model: torch.nn.Module, ds: CartD
         for step, values in log.history:
             on_step(name, int(step), values)
     clock = _Clock(stage, state.get("seconds", 0.0))
-    batches = BatchStream(ds, stage.batch_size, seed, start=log.steps, collate_fn=collate_fn)
+    batches = BatchStream(ds, stage.batch_size, seed, start=log.steps, collate_fn=collate_fn,
+                          pool=pool)
     model.train()
     step = log.steps
     while not state.get("finished", False) and step < stage.steps:
@@ -316,7 +358,7 @@ def segnet_cluster_labels(segnet: SegNet, ds: CartDataset, cfg: CartConfig, devi
         for i, row in enumerate(batch["index"]):
             pts = batch["points"][i].numpy().astype(np.float64)
             cl = cluster_parts(pts, prob[i], off[i], st[i], cfg.cluster.radius,
-                               cfg.cluster.min_points)
+                               cfg.cluster.min_points, cfg.cluster.absorb_radius)
             labels[int(row)] = cl.labels.astype(np.int16)
     return labels
 
@@ -378,7 +420,8 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
                  progress: StageProgress | None = None) -> StageLog:
     """Art-Net on ``ds`` (a :class:`AllPartCommands` for ``cfg.art_commands == "all_parts"``),
     each command's part from the frozen Seg-Net's cluster ``labels`` (None: the ground-truth
-    parts); with ``progress``, resumable (:func:`_stage_loop`)."""
+    parts); with ``cfg.art_balance == "columns"``, rare Table-1 columns drawn more often
+    (:func:`column_balanced_rows`); with ``progress``, resumable (:func:`_stage_loop`)."""
     rng = np.random.default_rng([cfg.seed, 2])
     torch.manual_seed(cfg.seed + 1)  # the same run in this process or in a concurrent one
 
@@ -395,8 +438,9 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
                         b["command_axis"], b["command_pivot"], b["command_motion"],
                         cfg.artnet.axis_loss)
 
+    pool = column_balanced_rows(ds.path) if cfg.art_balance == "columns" else None
     return _stage_loop("artnet", cfg.art_train, artnet, ds, cfg.seed + 1, rng, step, on_step,
-                       progress)
+                       progress, pool=pool)
 
 
 def seg_dataset(train_path: str | os.PathLike, cfg: CartConfig) -> CartDataset:

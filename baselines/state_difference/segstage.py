@@ -59,7 +59,8 @@ def segment(segnet: SegNet, points: np.ndarray, cluster: ClusterConfig,
     res = []
     for i in range(len(points)):
         pts = np.asarray(points[i], np.float64)
-        cl = cluster_parts(pts, prob[i], off[i], st[i], cluster.radius, cluster.min_points)
+        cl = cluster_parts(pts, prob[i], off[i], st[i], cluster.radius, cluster.min_points,
+                           cluster.absorb_radius)
         res.append(Segmented(cl, st[i], prob[i]))
     return res
 

@@ -42,6 +42,18 @@ def _dense_weight(w: torch.Tensor, k: int) -> torch.Tensor:
     return w.reshape(k, k, k, w.shape[1], w.shape[2]).permute(4, 3, 0, 1, 2).contiguous()
 
 
+
+def _assert_same_backward(y, y_dense, x, x_dense, x_coords, weight):
+    """The sparse output ``y`` and the dense one read at the same sites, ``y_dense``, give
+    the same gradients for the input (sparse ``x``, dense ``x_dense`` at ``x_coords``) and
+    for the shared ``weight``."""
+    g = torch.randn_like(y)
+    (y * g).sum().backward()
+    sparse_wgrad, weight.grad = weight.grad.clone(), None
+    (y_dense * g).sum().backward()
+    assert torch.allclose(x.grad, _read(x_dense.grad, x_coords), atol=1e-10)
+    assert torch.allclose(sparse_wgrad, weight.grad, atol=1e-10)
+
 def test_submanifold_conv_matches_dense_conv3d_forward_and_backward():
     torch.manual_seed(0)
     coords = _random_sites(1)
@@ -52,12 +64,7 @@ def test_submanifold_conv_matches_dense_conv3d_forward_and_backward():
     xd = _dense(coords, x.detach(), 2, G).requires_grad_(True)
     yd = F.conv3d(xd, _dense_weight(conv.weight, 3), conv.bias.detach(), padding=1)
     assert torch.allclose(y, _read(yd, coords), atol=1e-10)
-    gy = torch.randn_like(y)
-    (y * gy).sum().backward()
-    sparse_wgrad, conv.weight.grad = conv.weight.grad.clone(), None
-    (_read(yd, coords) * gy).sum().backward()
-    assert torch.allclose(x.grad, _read(xd.grad, coords), atol=1e-10)
-    assert torch.allclose(sparse_wgrad, conv.weight.grad, atol=1e-10)
+    _assert_same_backward(y, _read(yd, coords), x, xd, coords, conv.weight)
 
 
 def test_down_and_inverse_conv_match_dense_strided_convs_forward_and_backward():
@@ -71,12 +78,8 @@ def test_down_and_inverse_conv_match_dense_strided_convs_forward_and_backward():
     yd = F.conv3d(xd, _dense_weight(down.weight, 2), down.bias.detach(), stride=2)
     coarse = h.levels[1].coords
     assert torch.allclose(y, _read(yd, coarse), atol=1e-10)
-    gy = torch.randn_like(y)
-    (y * gy).sum().backward()
-    sparse_wgrad, down.weight.grad = down.weight.grad.clone(), None
-    (_read(yd, coarse) * gy).sum().backward()  # the dense weight is a view of down.weight
-    assert torch.allclose(x.grad, _read(xd.grad, coords), atol=1e-10)
-    assert torch.allclose(sparse_wgrad, down.weight.grad, atol=1e-10)
+    # The dense weights are views of the sparse ones, so both gradients reach ``weight``.
+    _assert_same_backward(y, _read(yd, coarse), x, xd, coords, down.weight)
     # Every coarse site is the parent of at least one fine site, and no others exist.
     assert len(coarse) == len(torch.unique(torch.div(coords, torch.tensor([1, 2, 2, 2]),
                                                      rounding_mode="floor"), dim=0))
@@ -88,12 +91,7 @@ def test_down_and_inverse_conv_match_dense_strided_convs_forward_and_backward():
     zd = _dense(coarse, z.detach(), 2, G // 2).requires_grad_(True)
     outd = F.conv_transpose3d(zd, wt, up.bias.detach(), stride=2)
     assert torch.allclose(out, _read(outd, coords), atol=1e-10)
-    go = torch.randn_like(out)
-    (out * go).sum().backward()
-    sparse_wgrad, up.weight.grad = up.weight.grad.clone(), None
-    (_read(outd, coords) * go).sum().backward()
-    assert torch.allclose(z.grad, _read(zd.grad, coarse), atol=1e-10)
-    assert torch.allclose(sparse_wgrad, up.weight.grad, atol=1e-10)
+    _assert_same_backward(out, _read(outd, coords), z, zd, coarse, up.weight)
 
 
 def test_voxelize_bins_points_and_means_are_exact():

@@ -127,6 +127,25 @@ def test_cart_model_with_part_input_predicts(tiny_split):
     assert np.isfinite(a.motion) and len(a.ttsa_gaps) >= 1
 
 
+def test_predict_votes_the_motion_as_configured(tiny_split):
+    from cartbench.data import open_split
+
+    torch.manual_seed(0)
+    mean_model = CartModel(recipe("tiny"), K=3).eval()
+    median_model = CartModel(recipe("tiny").with_overrides({"vote.motion": "median"}), K=3)
+    median_model.segnet.load_state_dict(mean_model.segnet.state_dict())
+    median_model.artnet.load_state_dict(mean_model.artnet.state_dict())
+    median_model.eval()
+    with open_split(tiny_split["test"]) as f:
+        s = f.sample(0)
+    cmd = [(s.commands[0].point_index, 2)]
+    a_mean = mean_model.predict(s.points, cmd, ttsa=False).commands[0]
+    a_med = median_model.predict(s.points, cmd, ttsa=False).commands[0]
+    assert np.array_equal(a_mean.axis, a_med.axis)  # only the motion's vote differs
+    assert np.array_equal(a_mean.part_index, a_med.part_index)
+    assert a_mean.motion != pytest.approx(a_med.motion, abs=1e-6)
+
+
 def test_rodrigues_and_motion_conventions():
     r = rodrigues(torch.tensor([0.0, 0.0, 1.0]), torch.tensor(math.pi / 2))
     assert torch.allclose(r @ torch.tensor([1.0, 0, 0]), torch.tensor([0.0, 1, 0]), atol=1e-6)

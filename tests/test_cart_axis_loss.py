@@ -16,7 +16,7 @@ from baselines.cart.geometry import foot_on_axis
 from baselines.cart.infer import CartModel, consistent_signs, principal_direction, vote
 from baselines.cart.losses import art_loss
 from baselines.cart.segnet import SegOutput
-from baselines.cart.ttsa import PartJoint, adapt_motion, part_motion
+from baselines.cart.ttsa import PartJoint, adapt_motion, part_motion, voted_motion
 from cartbench.errors import CartbenchError
 
 CLAMP_FLOOR = math.acos(1.0 - 1e-4)  # safe_arccos of a perfect match
@@ -179,6 +179,50 @@ def test_vote_setting_checked_and_absent_from_older_checkpoints():
     legacy = recipe("tiny").to_dict()
     del legacy["vote"]
     assert CartConfig.from_dict(legacy).vote.axis == "mean"
+
+
+def test_median_motion_vote_ignores_outlying_points():
+    # 7 points say 0.4 rad, 3 say 2.0 rad: mean 0.88, median 0.4; the pivot stays the mean
+    # foot either way.
+    n = 10
+    axes = torch.tensor([0.0, 0.0, 1.0]).expand(n, 3)
+    motions = torch.cat([torch.full((7,), 0.4), torch.full((3,), 2.0)])
+    out, idx = _vote_output(axes, motions), torch.arange(n)
+    pts = torch.arange(n, dtype=torch.float32).unsqueeze(-1) * torch.tensor([0.0, 1.0, 0.0])
+    _, _, pivot_mean, phi_mean, _ = vote(out, 0, idx, pts)
+    _, _, pivot_med, phi_med, _ = vote(out, 0, idx, pts, motion_vote="median")
+    assert float(phi_mean) == pytest.approx(0.88, abs=1e-6)
+    assert float(phi_med) == pytest.approx(0.4, abs=1e-6)
+    assert torch.allclose(pivot_mean, torch.tensor([1.0, 4.5, 0.0]))
+    assert torch.equal(pivot_med, pivot_mean)
+    # An even count takes the mean of the two middle values.
+    assert float(voted_motion(torch.tensor([3.0, -1.0, 0.5, 1.5]), "median")) == 1.0
+    assert float(voted_motion(torch.tensor([3.0, -1.0, 0.5]), "median")) == 0.5
+    with pytest.raises(ValueError, match="vote.motion must be 'mean' or 'median'"):
+        voted_motion(motions, "mode")
+
+
+def test_motion_vote_setting_checked_defaults_and_older_checkpoints():
+    assert recipe("default").vote.motion == "median"
+    assert recipe("tiny").vote.motion == recipe("paper").vote.motion == "mean"
+    with pytest.raises(CartbenchError, match="vote.motion must be one of mean, median"):
+        recipe("tiny").with_overrides({"vote.motion": "mode"})
+    legacy = recipe("default").to_dict()
+    del legacy["vote"]["motion"]  # stored before vote.motion existed
+    assert CartConfig.from_dict(legacy).vote.motion == "mean"
+
+
+def test_ttsa_votes_the_motion_as_the_vote_does():
+    n = 10
+    head = nn.Linear(1, 1)
+    with torch.no_grad():
+        head.weight.fill_(1.0)
+        head.bias.zero_()
+    feats = torch.cat([torch.full((7, 1), 0.4), torch.full((3, 1), 2.0)])  # head = identity
+    part = PartJoint(torch.arange(n), True, torch.tensor([0.0, 0.0, 1.0]), torch.zeros(3), 0.5)
+    assert float(part_motion(head, feats, part).detach()) == pytest.approx(0.88, abs=1e-6)
+    part.motion_vote = "median"
+    assert float(part_motion(head, feats, part).detach()) == pytest.approx(0.4, abs=1e-6)
 
 
 class _StateFromY(nn.Module):

@@ -15,6 +15,8 @@ from cartbench.errors import CartbenchError
 AXIS_LOSSES = ("signed", "sign_agnostic", "upward")
 #: How the per-point axes of a part are voted into one (see :class:`VoteConfig`).
 AXIS_VOTES = ("mean", "principal")
+#: How the per-point motions of a part are voted (see :class:`VoteConfig`).
+MOTION_VOTES = ("mean", "median")
 #: How the two training stages are scheduled (see :class:`CartConfig`).
 STAGE_SCHEDULES = ("sequential", "concurrent")
 #: How Art-Net's training epochs draw the clouds (see :class:`CartConfig`).
@@ -96,13 +98,18 @@ class VoteConfig:
     "Principal-direction axis vote"): the principal direction of the votes (the top
     eigenvector of their sum of ``u u^T``), oriented to the side of their mean, so votes
     split between ``u`` and ``-u`` give the line, not a tilted short mean. The motion's vote
-    is the same in both."""
+    is the same in both. ``motion``: the per-point motions are averaged (``"mean"``, the
+    paper's) or their median is taken (``"median"``, an option)."""
     axis: str = "mean"
+    motion: str = "mean"
 
     def __post_init__(self) -> None:
         if self.axis not in AXIS_VOTES:
             raise ValueError(f"vote.axis must be one of {', '.join(AXIS_VOTES)}, "
                              f"got {self.axis!r}")
+        if self.motion not in MOTION_VOTES:
+            raise ValueError(f"vote.motion must be one of {', '.join(MOTION_VOTES)}, "
+                             f"got {self.motion!r}")
 
 
 #: How Seg-Net's yaw estimate is refined (see :class:`YawRefineConfig`).
@@ -340,9 +347,11 @@ def _default() -> CartConfig:
     # within 30 min (a cap that bites is recorded in the training log). The front classifier
     # trains first in Seg-Net's process (about 3.5 min on a slow machine), so Seg-Net's cap
     # is 4 min shorter. The clustering was chosen on the default preset's validation split
-    # (2048 points, parts of at least 64): README.md "Clustering at inference".
+    # (2048 points, parts of at least 64), and so was the median motion vote: README.md
+    # "Measured: clustering at inference".
     return CartConfig(
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15),
+        vote=VoteConfig(motion="median"),
         seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
         quarter_train=StageConfig(steps=1200, batch_size=16, lr=1e-3, max_minutes=4.0),
@@ -400,4 +409,4 @@ __all__ = ["ART_BALANCES", "AXIS_LOSSES", "AXIS_VOTES", "TTSA_METHODS", "YAW_REF
            "ArtNetConfig",
            "CartConfig", "ClusterConfig", "LEGACY_AXIS_LOSS", "LEGACY_TTSA_METHOD",
            "QuarterConfig", "RECIPES", "SegNetConfig", "StageConfig", "TTSAConfig",
-           "VoteConfig", "YawRefineConfig", "recipe", "replace"]
+           "MOTION_VOTES", "VoteConfig", "YawRefineConfig", "recipe", "replace"]

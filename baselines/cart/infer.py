@@ -24,7 +24,7 @@ from baselines.cart.config import CartConfig
 from baselines.cart.geometry import move_points, rotate_z
 from baselines.cart.quarter import QuarterNet, pick_front
 from baselines.cart.segnet import SegNet
-from baselines.cart.ttsa import PartJoint, adapt_motion, adapt_motion_by_sign
+from baselines.cart.ttsa import PartJoint, adapt_motion, adapt_motion_by_sign, voted_motion
 from baselines.cart.yaw import plane_direction, refine_yaw, wrap_angle
 from cartbench.errors import CartbenchError
 
@@ -82,7 +82,7 @@ def principal_direction(axes: torch.Tensor) -> torch.Tensor:
 
 
 def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor,
-         sign_consistent: bool = False, axis_vote: str = "mean"
+         sign_consistent: bool = False, axis_vote: str = "mean", motion_vote: str = "mean"
          ) -> tuple[bool, torch.Tensor, torch.Tensor | None, torch.Tensor, torch.Tensor | None]:
     """Voted (revolute?, unit axis, pivot or None, motion, per-point signs or None) of command
     ``c`` over points ``idx``.
@@ -94,6 +94,8 @@ def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor,
     written trains them to one orientation) and the signs are None. ``axis_vote``
     ``"principal"`` takes the axis as the votes' :func:`principal_direction` instead of their
     normalised mean (``cfg.vote.axis``); the motion is voted the same way either way.
+    ``motion_vote`` (``cfg.vote.motion``): the per-point motions' ``"mean"`` (the paper's)
+    or ``"median"``, which outlying points do not drag. The pivot is always the mean foot.
     """
     prismatic = bool(torch.sigmoid(out.type_logit[0, c, idx]).mean() > 0.5)
     axes = (out.prismatic_axis if prismatic else out.revolute_axis)[0, c, idx]
@@ -113,7 +115,8 @@ def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor,
         axis = axis / axis.norm().clamp(min=1e-9)
     else:
         raise ValueError(f"axis_vote must be 'mean' or 'principal', got {axis_vote!r}")
-    return not prismatic, axis, pivot, motions.mean(), signs
+    return not prismatic, axis, pivot, voted_motion(motions, motion_vote), signs
+
 
 
 def _turned(v: torch.Tensor, angle: float) -> torch.Tensor:
@@ -202,9 +205,9 @@ class CartModel:
             idx = torch.as_tensor(idx_np, device=self.device)
             revolute, axis, pivot, motion, signs = vote(
                 out, c, idx, pts, self.cfg.artnet.axis_loss == "sign_agnostic",
-                self.cfg.vote.axis)
+                self.cfg.vote.axis, self.cfg.vote.motion)
             parts.append(PartJoint(idx, revolute, axis, pivot if revolute else axis * 0,
-                                   k / (self.K - 1), signs))
+                                   k / (self.K - 1), signs, self.cfg.vote.motion))
             out_axis = self.from_art_frame(axis, yaw)
             out_pivot = None if pivot is None else self.from_art_frame(pivot, yaw)
             answers.append(CommandAnswer(

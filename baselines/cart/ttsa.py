@@ -36,7 +36,8 @@ from baselines.cart.segnet import SegNet
 class PartJoint:
     """A commanded part: point indices (M,), joint, commanded normalised state, and optional
     per-point signs (M,) of +-1 that the vote applied to each point's motion (sign-consistent
-    voting; None: all +1), so the adapted motion is voted the same way."""
+    voting; None: all +1) and how the motions are voted (``vote.motion``), so the adapted
+    motion is voted the same way."""
 
     index: torch.Tensor
     revolute: bool
@@ -44,6 +45,7 @@ class PartJoint:
     pivot: torch.Tensor
     target_state: float
     motion_sign: torch.Tensor | None = None
+    motion_vote: str = "mean"
 
 
 @dataclass
@@ -71,12 +73,24 @@ def state_gap(segnet: SegNet, points: torch.Tensor, parts: list[PartJoint],
     return torch.stack(gaps).mean()
 
 
+def voted_motion(motions: torch.Tensor, how: str) -> torch.Tensor:
+    """The mean or the median of per-point motions (M,); the median of an even count is the
+    mean of the two middle values, so it does not depend on which of them torch picks."""
+    if how == "mean":
+        return motions.mean()
+    if how != "median":
+        raise ValueError(f"vote.motion must be 'mean' or 'median', got {how!r}")
+    ordered = motions.sort().values
+    n = len(ordered)
+    return 0.5 * (ordered[(n - 1) // 2] + ordered[n // 2])
+
+
 def part_motion(head: nn.Module, fused: torch.Tensor, part: PartJoint) -> torch.Tensor:
     """The part's voted motion from head outputs on its points' features ``fused`` (M, F)."""
     m = head(fused).squeeze(-1)
     if part.motion_sign is not None:
         m = m * part.motion_sign
-    return m.mean()
+    return voted_motion(m, part.motion_vote)
 
 
 @contextmanager

@@ -6,7 +6,7 @@ linked, and breadth-first search over those links (connected components of the r
 forms the clusters. Clusters with fewer than ``min_points`` points are dropped to static,
 unless ``absorb_radius`` > 0: then each of their points joins the kept cluster whose nearest
 shifted point lies within ``absorb_radius`` (D) of its own shifted position (an option, not
-the paper's; README.md "Clustering at inference").
+the paper's; README.md, Departures, "Clustering settings chosen on validation").
 Labels are 1..M ordered by decreasing size (ties: smallest point index first), so they are
 deterministic. Each part's state is the median of its points' predicted states; its
 confidence is the mean movable probability of its points.
@@ -86,11 +86,11 @@ def cluster_parts(points: np.ndarray, movable_prob: np.ndarray, offset: np.ndarr
     return Clusters(labels, np.asarray(states), np.asarray(confs), np.asarray(counts, np.int64))
 
 
-def _absorb(shifted: np.ndarray, comp: np.ndarray, keep: np.ndarray,
+def _absorb(shifted: np.ndarray, comp: np.ndarray, kept_components: np.ndarray,
             absorb_radius: float) -> np.ndarray:
-    """``comp`` with the points of dropped components moved to the kept component of their
-    nearest kept shifted point, where that point is within ``absorb_radius`` (D)."""
-    kept = np.isin(comp, keep)
+    """``comp`` with the points of the other components moved to the component of their
+    nearest shifted point in ``kept_components``, where it is within ``absorb_radius`` (D)."""
+    kept = np.isin(comp, kept_components)
     dropped = np.flatnonzero(~kept)
     anchors = np.flatnonzero(kept)
     dist, near = cKDTree(shifted[anchors]).query(shifted[dropped],

@@ -118,7 +118,6 @@ def vote(out: ArtOutput, c: int, idx: torch.Tensor, points: torch.Tensor,
     return not prismatic, axis, pivot, voted_motion(motions, motion_vote), signs
 
 
-
 def _turned(v: torch.Tensor, angle: float) -> torch.Tensor:
     """Vectors or points (..., 3) turned by ``angle`` rad about +z."""
     return rotate_z(v.unsqueeze(0), torch.tensor([angle], dtype=v.dtype, device=v.device))[0]

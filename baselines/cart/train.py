@@ -88,22 +88,18 @@ class BatchStream:
         if len(ds) == 0:
             raise CartbenchError(f"{ds.path}: no training samples")
         self.ds, self.seed, self.collate_fn = ds, int(seed), collate_fn
-        #: The rows an epoch draws, each once (None: every row of ``ds`` once); see
+        #: The rows an epoch draws, each entry once (default: every row of ``ds`` once); see
         #: :func:`column_balanced_rows`.
-        self.pool = None if pool is None else np.asarray(pool, np.int64)
-        size = len(ds) if self.pool is None else len(self.pool)
-        self.batch_size = min(int(batch_size), size)
-        self.epoch, self.position = divmod(int(start), size // self.batch_size)
+        self.pool = np.arange(len(ds)) if pool is None else np.asarray(pool, np.int64)
+        self.batch_size = min(int(batch_size), len(self.pool))
+        self.epoch, self.position = divmod(int(start), len(self.pool) // self.batch_size)
         self._order = self._epoch_order(self.epoch)
 
     def _epoch_order(self, epoch: int) -> list[list[int]]:
         g = torch.Generator().manual_seed(self.seed * 1000 + epoch)
-        size = len(self.ds) if self.pool is None else len(self.pool)
-        order = list(DataLoader(range(size), batch_size=self.batch_size, shuffle=True,
-                                generator=g, collate_fn=list, drop_last=True))
-        if self.pool is None:
-            return order
-        return [[int(self.pool[j]) for j in b] for b in order]
+        order = DataLoader(range(len(self.pool)), batch_size=self.batch_size, shuffle=True,
+                           generator=g, collate_fn=list, drop_last=True)
+        return [self.pool[b].tolist() for b in order]
 
     def __iter__(self) -> BatchStream:
         return self

@@ -5,10 +5,11 @@ Usage::
 
     .venv/bin/python benchmarks/cart_front_classifier.py --weights RUN/final/state/cart.pt \
         --train out/default/train.h5 --data out/default/val.h5 [--recipe default] \
-        [--out RUN2] [--samples 450] [--seed 0]
+        [--set quarter.category=true ...] [--out RUN2] [--samples 450] [--seed 0]
 
-The classifier trains with the recipe's ``quarter`` and ``quarter_train`` settings and the
-checkpoint's seed (or ``--seed``), as
+The classifier trains with the recipe's ``quarter`` and ``quarter_train`` settings, each
+``--set KEY=VALUE`` (JSON value; keys under ``quarter.`` or ``quarter_train.``) on top, and
+the checkpoint's seed (or ``--seed``), as
 ``train_cart`` trains it before Seg-Net (:func:`baselines.cart.train.train_quarter`); its
 stage time (s) is printed. The checkpoint's Seg-Net and Art-Net are left as they are. On
 ``--samples`` clouds spread evenly over the labelled ``--data`` file, the yaw is estimated with
@@ -23,6 +24,7 @@ have been trained with ``canonical_yaw``. One torch thread; nothing here is asse
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 from collections import defaultdict
 from pathlib import Path
@@ -40,10 +42,27 @@ from cartbench.data.torch_dataset import CartDataset
 from cartbench.errors import CartbenchError
 
 
-def with_classifier(weights: str, train: str, recipe_name: str, seed: int | None = None
-                    ) -> tuple[CartModel, dict, dict]:
+def parse_sets(pairs: list[str]) -> dict:
+    """``KEY=VALUE`` pairs (JSON values) for the classifier's settings, as a flat dict."""
+    out = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.startswith(("quarter.", "quarter_train.")):
+            raise CartbenchError(f"--set {pair!r}: expected quarter.KEY=VALUE or "
+                                 "quarter_train.KEY=VALUE")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError as exc:
+            raise CartbenchError(f"--set {pair!r}: expected a JSON value, got {value!r} "
+                                 f"({exc})") from None
+    return out
+
+
+def with_classifier(weights: str, train: str, recipe_name: str, seed: int | None = None,
+                    sets: dict | None = None) -> tuple[CartModel, dict, dict]:
     """The checkpoint's model with a front classifier trained on ``train`` (with ``seed``, or
-    the checkpoint's), its metadata and the classifier's training log."""
+    the checkpoint's, and the flat ``sets`` on the recipe's settings), its metadata and the
+    classifier's training log."""
     old, meta = load_cart(weights)
     if not old.cfg.canonical_yaw:
         raise CartbenchError(f"{weights}: the front classifier needs a model trained with "
@@ -57,6 +76,8 @@ def with_classifier(weights: str, train: str, recipe_name: str, seed: int | None
     if seed is not None:
         d["seed"] = int(seed)
     cfg = CartConfig.from_dict(d)
+    if sets:
+        cfg = cfg.with_overrides(sets)
     torch.manual_seed(cfg.seed)  # the classifier starts as train_cart's would
     model = CartModel(cfg, old.K)
     model.segnet.load_state_dict(old.segnet.state_dict())
@@ -79,7 +100,7 @@ def yaw_errors(model: CartModel, data: str, samples: int) -> dict[str, dict[str,
                 seg = model.segnet(torch.as_tensor(pts)[None])
             prob, coarse = seg.movable_prob[0].numpy(), float(seg.yaw[0])
             for name in out:
-                yaw = model.refined_yaw(pts, prob, coarse, name)
+                yaw = model.refined_yaw(pts, prob, coarse, name, category=s.category)
                 err = abs(float(wrap_angle(yaw - s.meta["yaw"])))
                 out[name][s.category].append(float(np.degrees(err)))
     return out
@@ -93,11 +114,14 @@ def main() -> None:
     ap.add_argument("--recipe", default="default", help="whose front-classifier settings")
     ap.add_argument("--samples", type=int, default=450)
     ap.add_argument("--seed", type=int, default=None, help="the classifier's seed")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a classifier setting (JSON value), e.g. quarter.category=true")
     ap.add_argument("--out", help="write the checkpoint's run folder with the classifier here")
     args = ap.parse_args()
     torch.set_num_threads(1)
     try:
-        model, meta, log = with_classifier(args.weights, args.train, args.recipe, args.seed)
+        model, meta, log = with_classifier(args.weights, args.train, args.recipe, args.seed,
+                                           parse_sets(args.set))
         errors = yaw_errors(model, args.data, args.samples)
     except CartbenchError as exc:
         raise SystemExit(f"cart_front_classifier: error: {exc}") from None

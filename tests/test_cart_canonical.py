@@ -125,7 +125,7 @@ def test_canonical_predict_is_art_net_on_the_turned_cloud_turned_back(ttsa):
     commands = [(5, 2), (77, 0)]
     clusters, yaw = canon.segment_and_yaw(pts)
     assert yaw is not None and abs(yaw) > 1e-3
-    plain.segment_and_yaw = lambda _p: (clusters, None)
+    plain.segment_and_yaw = lambda _p, category=None: (clusters, None)
     turned = rotate_z(torch.as_tensor(pts)[None], torch.tensor([-yaw]))[0].numpy()
     a = canon.predict(pts, commands, ttsa=ttsa, ttsa_steps=3)
     b = plain.predict(turned, commands, ttsa=ttsa, ttsa_steps=3)

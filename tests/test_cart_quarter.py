@@ -13,13 +13,17 @@ from baselines.cart.checkpoint import load_cart, save_cart
 from baselines.cart.config import CartConfig, QuarterConfig, recipe
 from baselines.cart.infer import CartModel
 from baselines.cart.quarter import (
+    UNKNOWN_CATEGORY,
     QuarterNet,
     candidate_yaws,
+    category_codes,
     front_scores,
     pick_front,
     quarter_terms,
 )
+from baselines.cart.train import FrontClouds, train_quarter
 from baselines.cart.yaw import plane_direction, wrap_angle
+from cartbench.categories import CATEGORIES
 from cartbench.errors import CartbenchError
 
 SMALL = QuarterConfig(width=16, points=128, base_jitter_deg=3.0, label_flip=0.0)
@@ -122,8 +126,8 @@ def test_a_training_batch_subsamples_flips_flags_and_hides_the_true_candidate(mo
     net = QuarterNet(cfg)
     seen = {}
 
-    def spy(points, movable, candidates):
-        seen.update(points=points, movable=movable, candidates=candidates)
+    def spy(points, movable, candidates, category=None):
+        seen.update(points=points, movable=movable, candidates=candidates, category=category)
         return torch.zeros(candidates.shape, requires_grad=True)
 
     monkeypatch.setattr(net, "forward", spy)
@@ -178,3 +182,109 @@ def test_segment_and_yaw_takes_the_classifiers_turn_of_the_plane_direction(tmp_p
     torch.save(blob, path)
     with pytest.raises(CartbenchError, match="has no 'quarter' weights"):
         load_cart(path)
+
+
+# ---- the category input (quarter.category) ---------------------------------------------------
+
+CATEGORY = QuarterConfig(width=16, points=128, base_jitter_deg=3.0, label_flip=0.0,
+                         category=True, category_dropout=0.0)
+
+
+def test_category_codes_index_the_nine_categories_and_mark_others_unknown():
+    np.testing.assert_array_equal(category_codes(["cabinet", b"storage", "laptop", "chair"]),
+                                  [0, 8, 2, UNKNOWN_CATEGORY])
+    with pytest.raises(ValueError, match="category_dropout must be in"):
+        QuarterConfig(category=True, category_dropout=1.5)
+    with pytest.raises(ValueError, match="quarter.category must be true or false"):
+        QuarterConfig(category="yes")
+
+
+def test_the_category_input_changes_scores_only_when_configured():
+    torch.manual_seed(0)
+    pts, mov, _ = _batch(np.random.default_rng(0), 2)
+    cands = torch.tensor([[0.3, 1.0, -2.0, 2.5], [0.0, 0.5, 1.0, 1.5]])
+    plain = QuarterNet(SMALL).eval()
+    with torch.no_grad():
+        torch.testing.assert_close(plain(pts, mov, cands), plain(pts, mov, cands,
+                                                                 torch.tensor([0, 2])))
+    net = QuarterNet(CATEGORY).eval()
+    with torch.no_grad():
+        unknown = net(pts, mov, cands, torch.tensor([UNKNOWN_CATEGORY, UNKNOWN_CATEGORY]))
+        torch.testing.assert_close(net(pts, mov, cands), unknown)  # None = all unknown
+        known = net(pts, mov, cands, torch.tensor([0, 2]))
+        assert not torch.allclose(known[0], unknown[0])
+        assert not torch.allclose(known[1], net(pts, mov, cands, torch.tensor([0, 0]))[1])
+
+
+def test_only_categories_seen_in_training_are_read(tiny_split):
+    """The tiny split trains on cabinet and storage: those are read, laptop is not."""
+    torch.manual_seed(0)
+    cfg = _quarter_cfg().with_overrides({"quarter.category": True, "quarter_train.steps": 2,
+                                         "quarter_train.batch_size": 2})
+    model = CartModel(cfg, 3)
+    clouds = FrontClouds(tiny_split["train"], np.arange(8))
+    assert set(clouds.category.tolist()) == {0, 8}
+    train_quarter(model.quarter, clouds, cfg)
+    assert model.quarter.seen.tolist() == [c in ("cabinet", "storage") for c in CATEGORIES]
+    assert model.quarter.known_code("storage") == 8
+    assert model.quarter.known_code("laptop") == UNKNOWN_CATEGORY
+    assert model.quarter.known_code(None) == UNKNOWN_CATEGORY
+    assert QuarterNet(SMALL).known_code("cabinet") == UNKNOWN_CATEGORY
+
+
+def test_training_hides_the_category_at_the_dropout_rate(monkeypatch):
+    cfg = QuarterConfig(width=8, points=64, category=True, category_dropout=0.25)
+    net = QuarterNet(cfg)
+    seen = {}
+
+    def spy(points, movable, candidates, category=None):
+        seen["category"] = category
+        return torch.zeros(candidates.shape, requires_grad=True)
+
+    monkeypatch.setattr(net, "forward", spy)
+    pts, mov, yaw = _batch(np.random.default_rng(6), 400)
+    quarter_terms(net, pts, mov, yaw, np.random.default_rng(7), torch.full((400,), 5))
+    code = seen["category"].numpy()
+    assert set(np.unique(code)) == {UNKNOWN_CATEGORY, 5}
+    assert 0.2 < float(np.mean(code == UNKNOWN_CATEGORY)) < 0.3
+
+
+def _train_two_fronts(cfg: QuarterConfig, steps: int = 200) -> QuarterNet:
+    """Shelves labelled "cabinet" have their front at the open side; the same shelves labelled
+    "laptop" at the closed side (the true yaw half a turn on)."""
+    torch.manual_seed(0)
+    rng = np.random.default_rng(1)
+    net = QuarterNet(cfg)
+    opt = torch.optim.Adam(net.parameters(), 3e-3)
+    for _ in range(steps):
+        pts, mov, yaw = _batch(rng, 8)
+        cat = torch.from_numpy(rng.integers(0, 2, 8) * 2)  # 0 cabinet, 2 laptop
+        loss = quarter_terms(net, pts, mov, yaw + math.pi * (cat == 2), rng, cat)["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    if cfg.category:
+        net.seen[[0, 2]] = True
+    return net
+
+
+def _front_hits(net: QuarterNet) -> dict[str, int]:
+    test = np.random.default_rng(2)
+    hits = {"cabinet": 0, "laptop": 0}
+    for yaw in test.uniform(-math.pi, math.pi, 10):
+        pts = _turn(_open_box(test, 1024), yaw)
+        prob = np.zeros(len(pts))
+        base = plane_direction(pts, prob)
+        for name, true in (("cabinet", yaw), ("laptop", yaw + math.pi)):
+            err = abs(wrap_angle(pick_front(net, pts, prob, base, name) - true))
+            hits[name] += int(err < math.radians(2))
+    return hits
+
+
+def test_the_category_lets_the_classifier_learn_fronts_xyz_cannot_tell_apart():
+    """The same shelf has opposite fronts in two categories: with the category both are
+    learnt; from xyz alone at most one side is right for each cloud."""
+    with_category = _front_hits(_train_two_fronts(CATEGORY))
+    assert with_category == {"cabinet": 10, "laptop": 10}
+    without = _front_hits(_train_two_fronts(SMALL))
+    assert without["cabinet"] + without["laptop"] <= 10

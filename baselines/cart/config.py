@@ -136,12 +136,17 @@ class QuarterConfig:
     """The front classifier of ``yaw_refine.method = "quarter"`` (``quarter.py``): PointNet
     width (the per-point MLP is width, 2x, 4x), random points per training cloud (also the
     size of each subset scored at inference), the base direction's training jitter (degrees)
-    and the fraction of training movable flags flipped."""
+    and the fraction of training movable flags flipped. ``category``: the score also reads a
+    one-hot of the sample's category, hidden in training with probability
+    ``category_dropout`` (false, xyz and flags only, is what a ``cart.pt`` without the field
+    means)."""
 
     width: int = 32
     points: int = 512
     base_jitter_deg: float = 3.0
     label_flip: float = 0.05
+    category: bool = False
+    category_dropout: float = 0.2
 
     def __post_init__(self) -> None:
         if int(self.width) < 1 or int(self.points) < 1:
@@ -149,6 +154,11 @@ class QuarterConfig:
                              f"{self.width!r} and {self.points!r}")
         if not 0.0 <= float(self.label_flip) <= 1.0:
             raise ValueError(f"quarter.label_flip must be in [0, 1], got {self.label_flip!r}")
+        if not isinstance(self.category, bool):
+            raise ValueError(f"quarter.category must be true or false, got {self.category!r}")
+        if not 0.0 <= float(self.category_dropout) <= 1.0:
+            raise ValueError(f"quarter.category_dropout must be in [0, 1], got "
+                             f"{self.category_dropout!r}")
 
 
 TTSA_METHODS = ("adam", "sign")
@@ -345,8 +355,10 @@ def _default() -> CartConfig:
     # two stages run at once, one core each (stage_schedule "concurrent"), Seg-Net about 23 min
     # and Art-Net about 25 min on an idle machine; the caps keep a slower or busier machine
     # within 30 min (a cap that bites is recorded in the training log). The front classifier
-    # trains first in Seg-Net's process (about 3.5 min on a slow machine), so Seg-Net's cap
-    # is 4 min shorter. The clustering was chosen on the default preset's validation split
+    # trains first in Seg-Net's process, so Seg-Net's cap is 4 min shorter. Its 3000 steps
+    # took 268-303 s with the other core busy, so that cap can stop it a little short; 1200
+    # left open laptops turned front to back (README.md "Measured: the front classifier
+    # trained longer"). The clustering was chosen on the default preset's validation split
     # (2048 points, parts of at least 64), and so was the median motion vote: README.md
     # "Measured: clustering at inference".
     return CartConfig(
@@ -354,7 +366,7 @@ def _default() -> CartConfig:
         vote=VoteConfig(motion="median"),
         seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
-        quarter_train=StageConfig(steps=1200, batch_size=16, lr=1e-3, max_minutes=4.0),
+        quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),
         yaw_refine=YawRefineConfig(method="quarter"),
         stage_schedule="concurrent",
         canonical_yaw=True,

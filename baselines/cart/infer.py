@@ -140,10 +140,12 @@ class CartModel:
         return self
 
     @torch.no_grad()
-    def segment_and_yaw(self, points: np.ndarray) -> tuple[Clusters, float | None]:
+    def segment_and_yaw(self, points: np.ndarray, category: str | None = None
+                        ) -> tuple[Clusters, float | None]:
         """Seg-Net's part clusters of one cloud (N, 3) and, with ``cfg.canonical_yaw``, its
         voted yaw (rad; None otherwise), from one forward pass, refined as
-        ``cfg.yaw_refine`` says (:func:`baselines.cart.yaw.refine_yaw`)."""
+        ``cfg.yaw_refine`` says (:func:`baselines.cart.yaw.refine_yaw`); ``category`` is the
+        sample's, which a front classifier with the category input reads."""
         out = self.segnet(torch.as_tensor(points, dtype=torch.float32,
                                           device=self.device).unsqueeze(0))
         prob = out.movable_prob[0].cpu().numpy()
@@ -153,13 +155,13 @@ class CartModel:
                                  self.cfg.cluster.absorb_radius)
         if out.yaw is None:
             return clusters, None
-        return clusters, self.refined_yaw(points, prob, float(out.yaw[0]))
+        return clusters, self.refined_yaw(points, prob, float(out.yaw[0]), category=category)
 
     def refined_yaw(self, points: np.ndarray, movable_prob: np.ndarray, coarse: float,
-                    method: str | None = None) -> float:
+                    method: str | None = None, category: str | None = None) -> float:
         """Seg-Net's yaw vote ``coarse`` (rad) of the cloud ``points`` (N, 3) refined by
         ``method`` (``cfg.yaw_refine.method`` when None; see :meth:`segment_and_yaw`), with
-        Seg-Net's ``movable_prob`` (N,)."""
+        Seg-Net's ``movable_prob`` (N,) and the sample's ``category``."""
         method = self.cfg.yaw_refine.method if method is None else method
         if method == "planes":
             return refine_yaw(points, movable_prob, coarse)
@@ -169,7 +171,7 @@ class CartModel:
                                      "classifier (quarter_train.steps > 0)")
             base = plane_direction(points, movable_prob)
             return float(wrap_angle(pick_front(self.quarter, points, movable_prob,
-                                               coarse if base is None else base)))
+                                               coarse if base is None else base, category)))
         return coarse
 
     def to_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:
@@ -182,11 +184,14 @@ class CartModel:
         return v if yaw is None else _turned(v, yaw)
 
     def predict(self, points: np.ndarray, commands: list[tuple[int, int]], ttsa: bool = True,
-                ttsa_steps: int | None = None, ttsa_lr: float | None = None) -> CartAnswer:
-        """``commands``: (point index, target node k) pairs, all executed together."""
+                ttsa_steps: int | None = None, ttsa_lr: float | None = None,
+                category: str | None = None) -> CartAnswer:
+        """``commands``: (point index, target node k) pairs, all executed together;
+        ``category``: the sample's (read only by a front classifier with the category
+        input)."""
         self.eval()
         pts_np = np.asarray(points, np.float32)
-        clusters, yaw = self.segment_and_yaw(pts_np)
+        clusters, yaw = self.segment_and_yaw(pts_np, category=category)
         # Art-Net, the votes and TTSA work in Art-Net's frame; answers are turned back below.
         pts = self.to_art_frame(torch.as_tensor(pts_np, device=self.device), yaw)
         nodes = torch.tensor([[k for _, k in commands]], device=self.device)

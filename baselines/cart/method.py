@@ -208,7 +208,8 @@ class CartMethod(Predictor):
         torch.manual_seed(int(sample.seed))
         commands = [(c.point_index, c.target_node) for c in sample.commands]
         ans = model.predict(sample.points, commands, ttsa=bool(self.config["ttsa"]),
-                            ttsa_steps=self.config["ttsa_steps"], ttsa_lr=self.config["ttsa_lr"])
+                            ttsa_steps=self.config["ttsa_steps"], ttsa_lr=self.config["ttsa_lr"],
+                            category=sample.category)
         answers = [CommandPrediction(a.joint_type, a.axis, a.pivot, a.motion)
                    for a in ans.commands]
         return SamplePredictionOut(np.asarray(ans.point_part, np.int16), answers,

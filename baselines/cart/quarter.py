@@ -15,6 +15,14 @@ jitter of at most ``base_jitter_deg`` (the plane direction's own error) and the 
 candidate sits at a random place among the four; the movable flags are the ground truth's
 with a fraction ``label_flip`` flipped (Seg-Net's flags are not exact at test time); each
 cloud gives ``points`` random points. Angles in rad; points in D, sample frame.
+
+With ``category`` the score MLP also reads a one-hot of the sample's category (an input of
+every sample, ``cartbench/data/README.md``). An open laptop turned half a turn has its lid
+upright at the front, where most categories have their doors, and xyz alone scored that
+turn highest on a sixth of the test laptops (README.md, "Measured: the front classifier
+with the category"). A training cloud's category is hidden with probability
+``category_dropout``, so the all-zero code, which stands for a category the classifier never
+saw in training (``QuarterNet.seen``), is trained too.
 """
 
 from __future__ import annotations
@@ -28,9 +36,21 @@ from torch import nn
 
 from baselines.cart.config import QuarterConfig
 from baselines.cart.geometry import rotate_z
+from cartbench.categories import CATEGORIES
 
 #: The four candidates of a base direction are ``base + k * QUARTER`` for k = 0..3.
 QUARTER = math.pi / 2
+
+#: The code of a category the classifier does not know (no one-hot bit set).
+UNKNOWN_CATEGORY = -1
+
+
+def category_codes(names) -> np.ndarray:
+    """Indices (n,) int64 into :data:`~cartbench.categories.CATEGORIES` of the category
+    ``names`` (str or UTF-8 bytes); :data:`UNKNOWN_CATEGORY` for a name not among them."""
+    index = {c: i for i, c in enumerate(CATEGORIES)}
+    return np.asarray([index.get(n.decode() if isinstance(n, bytes) else str(n),
+                                 UNKNOWN_CATEGORY) for n in names], np.int64)
 
 
 class QuarterNet(nn.Module):
@@ -38,20 +58,43 @@ class QuarterNet(nn.Module):
         super().__init__()
         self.cfg = cfg
         w = int(cfg.width)
+        extra = len(CATEGORIES) if cfg.category else 0
         self.point_mlp = nn.Sequential(nn.Linear(4, w), nn.ReLU(), nn.Linear(w, 2 * w),
                                        nn.ReLU(), nn.Linear(2 * w, 4 * w))
-        self.score = nn.Sequential(nn.Linear(8 * w, 2 * w), nn.ReLU(), nn.Linear(2 * w, 1))
+        self.score = nn.Sequential(nn.Linear(8 * w + extra, 2 * w), nn.ReLU(),
+                                   nn.Linear(2 * w, 1))
+        if cfg.category:
+            #: Which categories the classifier was trained on (set by training; saved with
+            #: the weights). Any other category is read as unknown.
+            self.register_buffer("seen", torch.zeros(len(CATEGORIES), dtype=torch.bool))
 
-    def forward(self, points: torch.Tensor, movable: torch.Tensor, candidates: torch.Tensor
-                ) -> torch.Tensor:
+    def forward(self, points: torch.Tensor, movable: torch.Tensor, candidates: torch.Tensor,
+                category: torch.Tensor | None = None) -> torch.Tensor:
         """Scores (B, C) of the candidate yaws ``candidates`` (B, C) rad of clouds ``points``
-        (B, N, 3) with movable flags ``movable`` (B, N) in [0, 1]."""
+        (B, N, 3) with movable flags ``movable`` (B, N) in [0, 1]. With ``cfg.category``,
+        ``category`` (B,) holds :func:`category_codes` (None: all unknown); without, it is
+        ignored."""
         b, n, _ = points.shape
         c = candidates.shape[1]
         turned = rotate_z(points.repeat_interleave(c, 0), -candidates.reshape(-1))
         x = torch.cat([turned, movable.repeat_interleave(c, 0).unsqueeze(-1)], -1)
         h = self.point_mlp(x)
-        return self.score(torch.cat([h.max(1).values, h.mean(1)], -1)).reshape(b, c)
+        pooled = torch.cat([h.max(1).values, h.mean(1)], -1)
+        if self.cfg.category:
+            code = (torch.full((b,), UNKNOWN_CATEGORY, dtype=torch.long) if category is None
+                    else torch.as_tensor(category, dtype=torch.long)).to(points.device)
+            onehot = F.one_hot(code.clamp(min=0), len(CATEGORIES)).to(pooled)
+            onehot = onehot * (code >= 0).unsqueeze(-1).to(pooled)
+            pooled = torch.cat([pooled, onehot.repeat_interleave(c, 0)], -1)
+        return self.score(pooled).reshape(b, c)
+
+    def known_code(self, category: str | None) -> int:
+        """The code the classifier reads for ``category``: its index when the classifier has
+        the category input and was trained on that category, else unknown."""
+        if not self.cfg.category or category is None:
+            return UNKNOWN_CATEGORY
+        code = int(category_codes([category])[0])
+        return code if code >= 0 and bool(self.seen[code]) else UNKNOWN_CATEGORY
 
 
 def candidate_yaws(base: float) -> np.ndarray:
@@ -60,10 +103,13 @@ def candidate_yaws(base: float) -> np.ndarray:
 
 
 def quarter_terms(net: QuarterNet, points: torch.Tensor, movable: torch.Tensor,
-                  yaw: torch.Tensor, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+                  yaw: torch.Tensor, rng: np.random.Generator,
+                  category: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """The cross-entropy of picking the true candidate, for a training batch: clouds
-    ``points`` (B, N, 3), ground-truth movable flags ``movable`` (B, N) and true ``yaw`` (B,)
-    rad. Returns ``{"quarter": loss, "total": loss}``."""
+    ``points`` (B, N, 3), ground-truth movable flags ``movable`` (B, N), true ``yaw`` (B,)
+    rad and, for a classifier with the category input, :func:`category_codes` (B,), each
+    hidden with probability ``cfg.category_dropout``. Returns ``{"quarter": loss, "total":
+    loss}``."""
     cfg = net.cfg
     b, n, _ = points.shape
     m = min(int(cfg.points), n)
@@ -77,16 +123,21 @@ def quarter_terms(net: QuarterNet, points: torch.Tensor, movable: torch.Tensor,
     base = yaw.detach().cpu().double().numpy() + jitter
     cands = base[:, None] + (np.arange(4)[None] + shift[:, None]) * QUARTER
     target = torch.from_numpy((-shift) % 4).to(points.device)
-    logits = net(pts, mov, torch.from_numpy(cands).to(points))
+    code = None
+    if cfg.category and category is not None:
+        hide = torch.from_numpy(rng.random(b) < cfg.category_dropout)
+        code = torch.where(hide, UNKNOWN_CATEGORY, torch.as_tensor(category).long().cpu())
+    logits = net(pts, mov, torch.from_numpy(cands).to(points), code)
     loss = F.cross_entropy(logits, target)
     return {"quarter": loss, "total": loss}
 
 
 @torch.no_grad()
 def front_scores(net: QuarterNet, points: np.ndarray, movable_prob: np.ndarray,
-                 base: float) -> np.ndarray:
+                 base: float, category: str | None = None) -> np.ndarray:
     """Scores (4,) of the candidate yaws of ``base`` for the cloud ``points`` (N, 3) with
-    Seg-Net's ``movable_prob`` (N,) (flags at 0.5). The cloud is split into ``N //
+    Seg-Net's ``movable_prob`` (N,) (flags at 0.5) and the sample's ``category``
+    (:meth:`QuarterNet.known_code`). The cloud is split into ``N //
     cfg.points`` interleaved subsets (point ``i`` in subset ``i mod`` their number; the last
     ``N mod`` their number points are left out) whose scores are averaged, so every point
     counts and the answer is deterministic."""
@@ -102,11 +153,12 @@ def front_scores(net: QuarterNet, points: np.ndarray, movable_prob: np.ndarray,
     mov = mov.reshape(-1, groups).transpose(0, 1)
     cands = torch.as_tensor(np.tile(candidate_yaws(base), (groups, 1)), dtype=torch.float32,
                             device=dev)
-    return net(pts, mov, cands).mean(0).cpu().numpy()
+    code = torch.full((groups,), net.known_code(category), dtype=torch.long)
+    return net(pts, mov, cands, code).mean(0).cpu().numpy()
 
 
 def pick_front(net: QuarterNet, points: np.ndarray, movable_prob: np.ndarray,
-               base: float) -> float:
+               base: float, category: str | None = None) -> float:
     """The candidate yaw (rad) of ``base`` with the highest :func:`front_scores`."""
     return float(candidate_yaws(base)[int(np.argmax(front_scores(net, points, movable_prob,
-                                                                 base)))])
+                                                                 base, category)))])

@@ -35,7 +35,7 @@ from baselines.cart.geometry import rotate_z
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
 from baselines.cart.progress import DEFAULT_EVERY, StageProgress
-from baselines.cart.quarter import QuarterNet, quarter_terms
+from baselines.cart.quarter import QuarterNet, category_codes, quarter_terms
 from baselines.cart.segnet import SegNet
 from baselines.common.schedule import cosine_lr, stage_progress
 from cartbench.data import open_split
@@ -145,10 +145,11 @@ def column_balanced_rows(path: str | os.PathLike) -> np.ndarray:
 
 
 class FrontClouds:
-    """The clouds (N, 3) in D, sample frame, movable flags (N,) and yaw (rad) of a labelled
-    split file's rows ``rows``, held in memory for the front classifier (``quarter.py``):
-    its steps are short, and reading each batch from the file would cost several times the
-    step. Items are dicts of ``points``, ``point_movable`` (float 0/1) and ``yaw``."""
+    """The clouds (N, 3) in D, sample frame, movable flags (N,), yaw (rad) and category codes
+    (``quarter.category_codes``) of a labelled split file's rows ``rows``, held in memory for
+    the front classifier (``quarter.py``): its steps are short, and reading each batch from
+    the file would cost several times the step. Items are dicts of ``points``,
+    ``point_movable`` (float 0/1), ``yaw`` and ``category``."""
 
     def __init__(self, path: str | os.PathLike, rows: np.ndarray) -> None:
         self.path = path
@@ -160,12 +161,14 @@ class FrontClouds:
             self.points = torch.from_numpy(f.array("points")[rows].astype(np.float32))
             self.movable = torch.from_numpy(f.array("point_movable")[rows].astype(np.float32))
             self.yaw = torch.from_numpy(f.array("yaw")[rows].astype(np.float32))
+            self.category = torch.from_numpy(category_codes(f.array("category")[rows]))
 
     def __len__(self) -> int:
         return len(self.points)
 
     def __getitem__(self, i: int) -> dict:
-        return {"points": self.points[i], "point_movable": self.movable[i], "yaw": self.yaw[i]}
+        return {"points": self.points[i], "point_movable": self.movable[i], "yaw": self.yaw[i],
+                "category": self.category[i]}
 
 
 def stack_items(items: list[dict]) -> dict:
@@ -329,12 +332,18 @@ def train_quarter(net: QuarterNet, clouds: FrontClouds, cfg: CartConfig, device:
                   on_step: StepHook | None = None, progress: StageProgress | None = None
                   ) -> StageLog:
     """The front classifier (``quarter.py``) on ``clouds``; with ``progress``, resumable
-    (:func:`_stage_loop`)."""
+    (:func:`_stage_loop`). A classifier with the category input first marks the categories
+    of ``clouds`` as seen."""
     rng = np.random.default_rng([cfg.seed, 3])
+    if net.cfg.category:
+        codes = clouds.category[clouds.category >= 0]
+        net.seen.zero_()
+        net.seen[codes] = True
 
     def step(batch: dict) -> dict[str, torch.Tensor]:
         b = _to(batch, device)
-        return quarter_terms(net, b["points"], b["point_movable"], b["yaw"], rng)
+        return quarter_terms(net, b["points"], b["point_movable"], b["yaw"], rng,
+                             b["category"])
 
     return _stage_loop("quarter", cfg.quarter_train, net, clouds, cfg.seed + 2, rng, step,
                        on_step, progress, collate_fn=stack_items)

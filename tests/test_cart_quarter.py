@@ -22,7 +22,7 @@ from baselines.cart.quarter import (
     quarter_terms,
 )
 from baselines.cart.train import FrontClouds, train_quarter
-from baselines.cart.yaw import plane_direction, wrap_angle
+from baselines.cart.yaw import footprint_direction, plane_direction, wrap_angle
 from cartbench.categories import CATEGORIES
 from cartbench.errors import CartbenchError
 
@@ -288,3 +288,30 @@ def test_the_category_lets_the_classifier_learn_fronts_xyz_cannot_tell_apart():
     assert with_category == {"cabinet": 10, "laptop": 10}
     without = _front_hits(_train_two_fronts(SMALL))
     assert without["cabinet"] + without["laptop"] <= 10
+
+
+def test_without_vertical_planes_the_classifier_turns_the_footprint_or_the_vote():
+    """``yaw_refine.fallback``: a flat plate has no vertical planes, so the candidates are
+    the turns of its footprint's direction (``"footprint"``, the default recipe's) or of
+    Seg-Net's own vote (``"vote"``, what a ``cart.pt`` without the field means)."""
+    torch.manual_seed(0)
+    rng = np.random.default_rng(8)
+    a, b = rng.uniform(-1, 1, (2, 1024, 1))
+    pts = _turn(a * np.array([0.2, 0, 0]) + b * np.array([0, 0.13, 0]), 0.5).astype(np.float32)
+    for fallback in ("footprint", "vote"):
+        model = CartModel(_quarter_cfg().with_overrides({"yaw_refine.fallback": fallback}),
+                          3).eval()
+        with torch.no_grad():
+            out = model.segnet(torch.from_numpy(pts)[None])
+        prob = out.movable_prob[0].numpy()
+        assert plane_direction(pts, prob) is None
+        base = footprint_direction(pts, prob) if fallback == "footprint" else float(out.yaw[0])
+        _, yaw = model.segment_and_yaw(pts)
+        assert yaw == pytest.approx(float(wrap_angle(pick_front(model.quarter, pts, prob,
+                                                                base))))
+    assert recipe("default").yaw_refine.fallback == "footprint"
+    old = recipe("default").to_dict()
+    del old["yaw_refine"]["fallback"]
+    assert CartConfig.from_dict(old).yaw_refine.fallback == "vote"
+    with pytest.raises(CartbenchError, match="yaw_refine.fallback must be one of"):
+        recipe("tiny").with_overrides({"yaw_refine.fallback": "hull"})

@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 
 from baselines.cart.yaw import (
+    footprint_direction,
     plane_direction,
     plane_normals,
     quarter_turn_direction,
     refine_yaw,
+    turn_direction,
     wrap_angle,
 )
 
@@ -93,3 +95,49 @@ def test_refine_keeps_the_coarse_estimate_without_vertical_planes():
     top = _face(rng, np.zeros(3), np.array([0.2, 0, 0]), np.array([0, 0.2, 0]), 300)
     assert refine_yaw(top, np.zeros(300), -0.5) == -0.5  # a horizontal plane only
     assert plane_direction(top, np.zeros(300)) is None
+
+
+def _slab(rng, yaw, n=600):
+    """The top of a flat plate 0.4 (x) by 0.26 (y), no vertical faces, turned by ``yaw``, with
+    a movable panel lying askew on it and sticking out (points at z 0.01, flagged movable):
+    read, it would tilt the rectangle."""
+    top = _face(rng, np.zeros(3), np.array([0.2, 0, 0]), np.array([0, 0.13, 0]), n)
+    lid = _turn(_face(rng, np.array([0.25, 0, 0.01]), np.array([0.15, 0, 0]),
+                      np.array([0, 0.05, 0]), n // 3), 0.6)
+    prob = np.r_[np.zeros(n), np.ones(n // 3)]
+    return _turn(np.concatenate([top, lid]), yaw), prob
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.3, -0.7, 2.0])
+def test_footprint_direction_is_the_plates_smallest_rectangle_modulo_ninety_degrees(yaw):
+    pts, prob = _slab(np.random.default_rng(4), yaw)
+    got = footprint_direction(pts, prob)
+    assert abs(float(wrap_angle(4 * (got - yaw)))) / 4 < math.radians(1.5)
+    assert -math.pi / 4 <= got < math.pi / 4
+
+
+def test_footprint_direction_reads_static_points_and_refuses_a_line():
+    rng = np.random.default_rng(5)
+    pts, prob = _slab(rng, 0.3)
+    off = footprint_direction(pts, np.zeros(len(pts)))  # the lid's points read too
+    assert abs(off - footprint_direction(pts, prob)) > math.radians(1)
+    line = np.c_[np.linspace(0, 1, 50), np.linspace(0, 1, 50), np.zeros(50)]
+    assert footprint_direction(line, np.zeros(50)) is None
+    assert footprint_direction(line[:2], np.zeros(2)) is None
+
+
+def test_without_vertical_planes_the_fallback_turns_the_footprint_or_the_vote():
+    rng = np.random.default_rng(6)
+    yaw = 0.45
+    pts, prob = _slab(rng, yaw)
+    assert plane_direction(pts, prob) is None
+    coarse = yaw + math.radians(20)
+    assert turn_direction(pts, prob, coarse) == coarse
+    assert refine_yaw(pts, prob, coarse) == coarse
+    base = turn_direction(pts, prob, coarse, "footprint")
+    assert base == footprint_direction(pts, prob)
+    assert float(wrap_angle(refine_yaw(pts, prob, coarse, "footprint") - yaw)) == pytest.approx(
+        0.0, abs=math.radians(1.5))
+    box = _turn(_box(rng), yaw)  # with planes, both fallbacks give the planes' direction
+    assert turn_direction(box, np.zeros(len(box)), coarse, "footprint") == plane_direction(
+        box, np.zeros(len(box)))

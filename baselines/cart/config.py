@@ -115,6 +115,9 @@ class VoteConfig:
 #: How Seg-Net's yaw estimate is refined (see :class:`YawRefineConfig`).
 YAW_REFINES = ("quarter", "planes", "none")
 
+#: Where a cloud has no vertical planes, what direction is turned (see YawRefineConfig).
+YAW_FALLBACKS = ("vote", "footprint")
+
 
 @dataclass(frozen=True)
 class YawRefineConfig:
@@ -122,13 +125,20 @@ class YawRefineConfig:
     dominant vertical-plane direction (``yaw.py``) that the front classifier scores highest
     (``quarter.py``; needs a model trained with ``quarter_train.steps > 0``); ``"planes"``
     the quarter turn nearest to Seg-Net's yaw estimate; ``"none"`` Seg-Net's estimate as it
-    is."""
+    is. ``fallback``, for a cloud with too few flat vertical points: ``"vote"`` turns
+    Seg-Net's estimate itself (what a ``cart.pt`` without the field means), ``"footprint"``
+    the direction of the smallest rectangle around the static points seen from above
+    (``yaw.footprint_direction``)."""
     method: str = "planes"
+    fallback: str = "vote"
 
     def __post_init__(self) -> None:
         if self.method not in YAW_REFINES:
             raise ValueError(f"yaw_refine.method must be one of {', '.join(YAW_REFINES)}, "
                              f"got {self.method!r}")
+        if self.fallback not in YAW_FALLBACKS:
+            raise ValueError(f"yaw_refine.fallback must be one of {', '.join(YAW_FALLBACKS)}, "
+                             f"got {self.fallback!r}")
 
 
 @dataclass(frozen=True)
@@ -367,7 +377,7 @@ def _default() -> CartConfig:
         seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),
-        yaw_refine=YawRefineConfig(method="quarter"),
+        yaw_refine=YawRefineConfig(method="quarter", fallback="footprint"),
         stage_schedule="concurrent",
         canonical_yaw=True,
         recipe="default",

@@ -25,7 +25,7 @@ from baselines.cart.geometry import move_points, rotate_z
 from baselines.cart.quarter import QuarterNet, pick_front
 from baselines.cart.segnet import SegNet
 from baselines.cart.ttsa import PartJoint, adapt_motion, adapt_motion_by_sign, voted_motion
-from baselines.cart.yaw import plane_direction, refine_yaw, wrap_angle
+from baselines.cart.yaw import refine_yaw, turn_direction, wrap_angle
 from cartbench.errors import CartbenchError
 
 
@@ -163,15 +163,16 @@ class CartModel:
         ``method`` (``cfg.yaw_refine.method`` when None; see :meth:`segment_and_yaw`), with
         Seg-Net's ``movable_prob`` (N,) and the sample's ``category``."""
         method = self.cfg.yaw_refine.method if method is None else method
+        fallback = self.cfg.yaw_refine.fallback
         if method == "planes":
-            return refine_yaw(points, movable_prob, coarse)
+            return refine_yaw(points, movable_prob, coarse, fallback)
         if method == "quarter":
             if self.quarter is None:
                 raise CartbenchError("yaw refinement 'quarter' needs a model with the front "
                                      "classifier (quarter_train.steps > 0)")
-            base = plane_direction(points, movable_prob)
-            return float(wrap_angle(pick_front(self.quarter, points, movable_prob,
-                                               coarse if base is None else base, category)))
+            base = turn_direction(points, movable_prob, coarse, fallback)
+            return float(wrap_angle(pick_front(self.quarter, points, movable_prob, base,
+                                               category)))
         return coarse
 
     def to_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:

@@ -7,8 +7,10 @@ frame's axes, so the horizontal normals of their flat, static points point along
 axes. :func:`refine_yaw` finds that direction up to a quarter turn, the peak of a von Mises
 kernel density over ``4 * azimuth`` of those normals, and takes the one of its four turns
 nearest to Seg-Net's estimate (``yaw_refine.method = "planes"``), or the one the front
-classifier of ``quarter.py`` picks (``"quarter"``). A cloud with too few such points keeps
-Seg-Net's estimate as the direction to turn.
+classifier of ``quarter.py`` picks (``"quarter"``). A cloud with too few such points (a
+laptop with its lid down has hardly a vertical face) turns Seg-Net's estimate, or, with
+``yaw_refine.fallback = "footprint"``, :func:`footprint_direction`: the direction of the
+smallest-area rectangle around its static points seen from above.
 Angles in rad; points in D, sample frame.
 """
 
@@ -17,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 #: Peak search grid over a quarter turn (rad).
 _GRID = np.linspace(-np.pi / 4, np.pi / 4, 361)[:-1]
@@ -75,12 +77,57 @@ def plane_direction(points: np.ndarray, movable_prob: np.ndarray, *, neighbours:
     return quarter_turn_direction(np.arctan2(pn.normal[use, 1], pn.normal[use, 0]), kappa)
 
 
-def refine_yaw(points: np.ndarray, movable_prob: np.ndarray, coarse_yaw: float,
-               **plane_settings) -> float:
-    """Seg-Net's ``coarse_yaw`` (rad) snapped to the nearest quarter turn of the cloud's
-    :func:`plane_direction` (``plane_settings`` are its keywords); ``coarse_yaw`` unchanged
-    when the cloud has too few flat vertical points."""
+def footprint_direction(points: np.ndarray, movable_prob: np.ndarray, *,
+                        min_points: int = 20) -> float | None:
+    """The direction (rad, in [-pi/4, pi/4), up to a quarter turn) of the smallest-area
+    rectangle around the cloud ``points`` (N, 3) seen from above: its static points
+    (``movable_prob`` < 0.5), or all points when fewer than ``min_points`` are static. None
+    when the points span no area. One side of that rectangle lies along an edge of the
+    points' convex hull, so only the hull's edge directions are tried."""
+    xy = np.asarray(points, np.float64)[:, :2]
+    static = xy[np.asarray(movable_prob) < 0.5]
+    if len(static) >= min_points:
+        xy = static
+    if len(xy) < 3:
+        return None
+    try:
+        hull = xy[ConvexHull(xy).vertices]
+    except QhullError:
+        return None
+    edge = np.roll(hull, -1, 0) - hull
+    angle = np.arctan2(edge[:, 1], edge[:, 0])
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    u = c * hull[None, :, 0] + s * hull[None, :, 1]
+    v = -s * hull[None, :, 0] + c * hull[None, :, 1]
+    area = np.ptp(u, 1) * np.ptp(v, 1)
+    best = float(angle[int(np.argmin(area))])
+    return float((best + np.pi / 4) % (np.pi / 2) - np.pi / 4)
+
+
+def _geometric_direction(points: np.ndarray, movable_prob: np.ndarray, fallback: str,
+                         **plane_settings) -> float | None:
     base = plane_direction(points, movable_prob, **plane_settings)
+    if base is None and fallback == "footprint":
+        base = footprint_direction(points, movable_prob)
+    return base
+
+
+def turn_direction(points: np.ndarray, movable_prob: np.ndarray, coarse_yaw: float,
+                   fallback: str = "vote", **plane_settings) -> float:
+    """The direction (rad) whose quarter turns are the candidate yaws of the cloud
+    ``points`` (N, 3): its :func:`plane_direction` (``plane_settings`` are its keywords), or
+    where it has too few flat vertical points, ``coarse_yaw`` (``fallback = "vote"``) or its
+    :func:`footprint_direction` (``"footprint"``; ``coarse_yaw`` where that is None too)."""
+    base = _geometric_direction(points, movable_prob, fallback, **plane_settings)
+    return float(coarse_yaw) if base is None else base
+
+
+def refine_yaw(points: np.ndarray, movable_prob: np.ndarray, coarse_yaw: float,
+               fallback: str = "vote", **plane_settings) -> float:
+    """Seg-Net's ``coarse_yaw`` (rad) snapped to the nearest quarter turn of the cloud's
+    :func:`turn_direction` (``plane_settings`` are :func:`plane_direction`'s keywords);
+    ``coarse_yaw`` unchanged where that direction is ``coarse_yaw`` itself."""
+    base = _geometric_direction(points, movable_prob, fallback, **plane_settings)
     if base is None:
         return float(coarse_yaw)
     turns = base + np.arange(-4, 5) * (np.pi / 2)

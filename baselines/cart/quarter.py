@@ -17,12 +17,13 @@ with a fraction ``label_flip`` flipped (Seg-Net's flags are not exact at test ti
 cloud gives ``points`` random points. Angles in rad; points in D, sample frame.
 
 With ``category`` the score MLP also reads a one-hot of the sample's category (an input of
-every sample, ``cartbench/data/README.md``). An open laptop turned half a turn has its lid
-upright at the front, where most categories have their doors, and xyz alone scored that
-turn highest on a sixth of the test laptops (README.md, "Measured: the front classifier
-with the category"). A training cloud's category is hidden with probability
-``category_dropout``, so the all-zero code, which stands for a category the classifier never
-saw in training (``QuarterNet.seen``), is trained too.
+every sample, ``cartbench/data/README.md``): an open laptop turned half a turn has its lid
+upright at the front, where most categories have their doors. A training cloud's category
+is hidden with probability ``category_dropout``, so the all-zero code, which stands for a
+category the classifier never saw in training (``QuarterNet.seen``), is trained too. It is
+off in every recipe: trained 3000 steps, the classifier told the laptops' fronts from xyz
+alone, and the category made it no better (README.md, "Measured: the front classifier
+trained longer").
 """
 
 from __future__ import annotations

@@ -146,6 +146,30 @@ def test_predict_votes_the_motion_as_configured(tiny_split):
     assert a_mean.motion != pytest.approx(a_med.motion, abs=1e-6)
 
 
+def test_predict_passes_the_nearest_cluster_limit(tiny_split, monkeypatch):
+    from baselines.cart.clustering import Clusters
+    from cartbench.data import open_split
+
+    seen = []
+    original = Clusters.part_of_point
+
+    def spy(self, points, index, fallback_k=64, nearest_max=None):
+        seen.append(nearest_max)
+        return original(self, points, index, fallback_k, nearest_max)
+
+    monkeypatch.setattr(Clusters, "part_of_point", spy)
+    torch.manual_seed(0)
+    model = CartModel(recipe("tiny").with_overrides({"cluster.nearest_max": 0.07}), K=3).eval()
+    with open_split(tiny_split["test"]) as f:
+        s = f.sample(0)
+    model.predict(s.points, [(s.commands[0].point_index, 2)], ttsa=False)
+    assert seen == [0.07]
+    assert recipe("tiny").cluster.nearest_max is None
+    old = recipe("default").to_dict()
+    del old["cluster"]["nearest_max"]  # a cart.pt saved before the field
+    assert CartConfig.from_dict(old).cluster.nearest_max is None
+
+
 def test_rodrigues_and_motion_conventions():
     r = rodrigues(torch.tensor([0.0, 0.0, 1.0]), torch.tensor(math.pi / 2))
     assert torch.allclose(r @ torch.tensor([1.0, 0, 0]), torch.tensor([0.0, 1, 0]), atol=1e-6)
@@ -263,6 +287,15 @@ def test_clustering_recovers_known_parts():
     # A command on a static point falls back to the nearest cluster.
     near_part2 = int(np.argmin(np.linalg.norm(points - centres[1], axis=1)[gt == 0])) + 180
     assert set(cl.part_of_point(points, near_part2).tolist()) <= set(np.nonzero(gt > 0)[0])
+    # With nearest_max, a cluster farther than that is not taken: the point's 64 nearest are.
+    gap = float(np.linalg.norm(points[gt > 0] - points[near_part2], axis=1).min())
+    own = np.sort(np.argsort(np.linalg.norm(points - points[near_part2], axis=1),
+                             kind="stable")[:64])
+    np.testing.assert_array_equal(cl.part_of_point(points, near_part2, nearest_max=gap / 2), own)
+    np.testing.assert_array_equal(cl.part_of_point(points, near_part2, nearest_max=gap),
+                                  cl.part_of_point(points, near_part2))
+    with pytest.raises(ValueError, match="cluster.nearest_max must be >= 0 or null"):
+        ClusterConfig(nearest_max=-0.1)
 
 
 def test_clustering_absorbs_small_fragments_near_a_kept_part():

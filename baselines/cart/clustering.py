@@ -36,17 +36,21 @@ class Clusters:
     def num_parts(self) -> int:
         return int(len(self.size))
 
-    def part_of_point(self, points: np.ndarray, index: int, fallback_k: int = 64) -> np.ndarray:
+    def part_of_point(self, points: np.ndarray, index: int, fallback_k: int = 64,
+                      nearest_max: float | None = None) -> np.ndarray:
         """Point indices of the part holding point ``index``.
 
-        If that point is not in a cluster: the cluster with the point nearest to it; with no
-        cluster at all, its ``fallback_k`` nearest points (documented departure, README.md).
+        If that point is not in a cluster: the cluster with the point nearest to it (only
+        if that point is within ``nearest_max`` D; None = at any distance); otherwise, or
+        with no cluster at all, its ``fallback_k`` nearest points (documented departure,
+        README.md).
         """
         lab = int(self.labels[index])
         if lab == 0 and self.num_parts:
             movable = np.nonzero(self.labels > 0)[0]
             d = np.linalg.norm(points[movable] - points[index], axis=1)
-            lab = int(self.labels[movable[int(np.argmin(d))]])
+            if nearest_max is None or float(d.min()) <= float(nearest_max):
+                lab = int(self.labels[movable[int(np.argmin(d))]])
         if lab == 0:
             d = np.linalg.norm(points - points[index], axis=1)
             return np.sort(np.argsort(d, kind="stable")[: min(fallback_k, len(points))])

@@ -76,11 +76,15 @@ class ArtNetConfig:
 class ClusterConfig:
     """Part clustering: BFS ``radius`` (D) on offset-shifted movable points, smallest kept
     cluster ``min_points``; ``absorb_radius`` (D, 0 = off, the paper's) lets the points of a
-    smaller cluster join the nearest kept one instead of becoming static."""
+    smaller cluster join the nearest kept one instead of becoming static. A command point in
+    no cluster takes the cluster nearest to it if that is within ``nearest_max`` D (None, at
+    any distance, is what a ``cart.pt`` without the field means), else its 64 nearest
+    points."""
 
     radius: float = 0.03
     min_points: int = 16
     absorb_radius: float = 0.0
+    nearest_max: float | None = None
 
     def __post_init__(self) -> None:
         if not float(self.radius) > 0.0 or int(self.min_points) < 1:
@@ -89,6 +93,9 @@ class ClusterConfig:
         if not float(self.absorb_radius) >= 0.0:
             raise ValueError(f"cluster.absorb_radius must be >= 0 (0 = off), got "
                              f"{self.absorb_radius!r}")
+        if self.nearest_max is not None and not float(self.nearest_max) >= 0.0:
+            raise ValueError(f"cluster.nearest_max must be >= 0 or null (any distance), got "
+                             f"{self.nearest_max!r}")
 
 
 @dataclass(frozen=True)
@@ -370,9 +377,9 @@ def _default() -> CartConfig:
     # left open laptops turned front to back (README.md "Measured: the front classifier
     # trained longer"). The clustering was chosen on the default preset's validation split
     # (2048 points, parts of at least 64), and so was the median motion vote: README.md
-    # "Measured: clustering at inference".
+    # "Measured: clustering at inference". So was nearest_max (tenth session).
     return CartConfig(
-        cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15),
+        cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02),
         vote=VoteConfig(motion="median"),
         seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),

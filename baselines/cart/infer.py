@@ -196,7 +196,9 @@ class CartModel:
         # Art-Net, the votes and TTSA work in Art-Net's frame; answers are turned back below.
         pts = self.to_art_frame(torch.as_tensor(pts_np, device=self.device), yaw)
         nodes = torch.tensor([[k for _, k in commands]], device=self.device)
-        part_idx = [clusters.part_of_point(pts_np, int(pi)) for pi, _ in commands]
+        part_idx = [clusters.part_of_point(pts_np, int(pi),
+                                           nearest_max=self.cfg.cluster.nearest_max)
+                    for pi, _ in commands]
         mask = torch.zeros((1, len(commands), len(pts_np)), dtype=torch.bool, device=self.device)
         for c, idx_np in enumerate(part_idx):
             mask[0, c, torch.as_tensor(idx_np, device=self.device)] = True

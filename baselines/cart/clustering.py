@@ -49,8 +49,9 @@ class Clusters:
         if lab == 0 and self.num_parts:
             movable = np.nonzero(self.labels > 0)[0]
             d = np.linalg.norm(points[movable] - points[index], axis=1)
-            if nearest_max is None or float(d.min()) <= float(nearest_max):
-                lab = int(self.labels[movable[int(np.argmin(d))]])
+            nearest = int(np.argmin(d))
+            if nearest_max is None or d[nearest] <= float(nearest_max):
+                lab = int(self.labels[movable[nearest]])
         if lab == 0:
             d = np.linalg.norm(points - points[index], axis=1)
             return np.sort(np.argsort(d, kind="stable")[: min(fallback_k, len(points))])

@@ -18,7 +18,12 @@ from baselines.cart.geometry import foot_on_axis, move_points, rodrigues, rotate
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
 from baselines.cart.segnet import SegNet, SegOutput
-from baselines.cart.ttsa import PartJoint, adapt_motion, adapt_motion_by_sign
+from baselines.cart.ttsa import (
+    PartJoint,
+    adapt_motion,
+    adapt_motion_by_search,
+    adapt_motion_by_sign,
+)
 from cartbench.data.torch_dataset import CartDataset, collate
 from cartbench.errors import CartbenchError
 
@@ -421,7 +426,86 @@ def test_sign_ttsa_stops_in_the_gap_minimum_instead_of_passing_it():
     assert min(res.gaps) == pytest.approx(0.2, abs=0.005)
 
 
-@pytest.mark.parametrize("method", ["adam", "sign"])
+class _StateInSteps(nn.Module):
+    """A stand-in Seg-Net whose per-point state is y rounded down to 0.05: flat in small
+    moves, as a voxelised reading is, so its gradient is zero everywhere."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.unused = nn.Parameter(torch.zeros(1))
+
+    def forward(self, points: torch.Tensor) -> SegOutput:
+        n = points.shape[1]
+        state = torch.floor(points[..., 1] / 0.05) * 0.05 + 0 * self.unused
+        return SegOutput(torch.zeros(1, n, 2), state, points * 0)
+
+
+def test_search_ttsa_steps_by_its_step_size_and_settles_at_the_target():
+    pts, part = _leaf()
+    res = adapt_motion_by_search(_StateFromY(), pts, [part], [0.1], steps=10, rev_step_deg=2.0,
+                                 pri_step=0.01)
+    assert res.motion[0] == pytest.approx(0.1 + math.radians(20.0), abs=1e-6)
+    assert res.best_step == 10 and len(res.gaps) == 11
+    assert all(a > b for a, b in zip(res.gaps[:-1], res.gaps[1:], strict=True))
+    assert res.gaps[0] == pytest.approx(0.5 - 0.75 * math.sin(0.1), abs=1e-5)
+    res = adapt_motion_by_search(_StateFromY(), pts, [part], [0.1], steps=40, rev_step_deg=2.0,
+                                 pri_step=0.01)
+    assert res.motion[0] == pytest.approx(math.asin(2 / 3), abs=math.radians(0.2))
+    assert res.gaps[res.best_step] == min(res.gaps) == res.gaps[-1]
+    res = adapt_motion_by_search(_StateFromY(), pts, [part], [1.2], steps=40, rev_step_deg=2.0,
+                                 pri_step=0.01)  # from past the target: smaller motions
+    assert res.motion[0] == pytest.approx(math.asin(2 / 3), abs=math.radians(0.2))
+    slab = PartJoint(torch.arange(40), False, torch.tensor([0.0, 1.0, 0.0]), torch.zeros(3), 0.5)
+    res = adapt_motion_by_search(_StateFromY(), pts, [slab], [0.0], steps=10, rev_step_deg=2.0,
+                                 pri_step=0.01)
+    assert res.motion[0] == pytest.approx(0.1, abs=1e-6)
+
+
+def test_search_ttsa_moves_where_the_reading_has_no_gradient():
+    pts, part = _leaf()
+    # The stepped reading of the turned leaf is 0.5 once 0.75 sin(phi) >= 0.5 (and below
+    # 0.55): phi in [asin(2/3), asin(0.55/0.75)].
+    search = adapt_motion_by_search(_StateInSteps(), pts, [part], [0.1], steps=40,
+                                    rev_step_deg=2.0, pri_step=0.01)
+    assert min(search.gaps) < 0.05
+    mean_y = float(pts[:40, 0].mean()) * math.sin(search.motion[0])
+    assert 0.45 <= mean_y < 0.6
+    sign = adapt_motion_by_sign(_StateInSteps(), pts, [part], [0.1], steps=40,
+                                rev_step_deg=2.0, pri_step=0.01)
+    assert sign.motion[0] == pytest.approx(0.1)  # a zero gradient gives the sign steps nothing
+
+
+def test_search_ttsa_moves_each_part_on_its_own():
+    pts, leaf = _leaf()
+    pts[40:, 1] = torch.linspace(0.0, 0.2, 10)
+    slab = PartJoint(torch.arange(40, 50), False, torch.tensor([0.0, 1.0, 0.0]), torch.zeros(3),
+                     0.6)  # mean y 0.1 now: 0.5 D along +y reaches the commanded 0.6
+    res = adapt_motion_by_search(_StateFromY(), pts, [leaf, slab], [0.1, 0.0], steps=60,
+                                 rev_step_deg=2.0, pri_step=0.05)
+    assert res.motion[0] == pytest.approx(math.asin(2 / 3), abs=math.radians(0.5))
+    assert res.motion[1] == pytest.approx(0.5, abs=0.01)
+
+
+def test_predict_dispatches_the_search_method(monkeypatch):
+    import baselines.cart.infer as infer
+
+    calls = []
+    real = infer.adapt_motion_by_search
+
+    def spy(*args, **kwargs):
+        calls.append(args[5:7])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(infer, "adapt_motion_by_search", spy)
+    torch.manual_seed(0)
+    cfg = recipe("tiny").with_overrides({"ttsa.method": "search", "ttsa.rev_step_deg": 3.0,
+                                         "ttsa.pri_step": 0.02})
+    model = CartModel(cfg, 3).eval()
+    model.predict((torch.rand(200, 3) - 0.5).numpy(), [(5, 2)], ttsa=True, ttsa_steps=2)
+    assert calls == [(3.0, 0.02)]
+
+
+@pytest.mark.parametrize("method", ["adam", "sign", "search"])
 def test_ttsa_with_a_real_segnet_keeps_its_weights(method):
     torch.manual_seed(0)
     cfg = recipe("tiny").with_overrides({"ttsa.method": method})
@@ -447,7 +531,8 @@ def test_config_round_trip_and_overrides():
     assert changed.ttsa.steps == 3 and changed.cluster.radius == 0.05
     with pytest.raises(CartbenchError, match="unknown Cart setting 'ttsa.stepz'"):
         cfg.with_overrides({"ttsa.stepz": 3})
-    assert cfg.ttsa.method == "sign"
+    assert (cfg.ttsa.method, cfg.ttsa.rev_step_deg, cfg.ttsa.pri_step) == ("search", 0.5, 0.01)
+    assert recipe("paper").ttsa.method == recipe("tiny").ttsa.method == "sign"
     legacy = cfg.to_dict()
     del legacy["ttsa"]["method"]  # a configuration stored before ttsa.method existed
     assert CartConfig.from_dict(legacy).ttsa.method == "adam"
@@ -455,7 +540,8 @@ def test_config_round_trip_and_overrides():
     assert CartConfig.from_dict(legacy).cluster.absorb_radius == 0.0
     with pytest.raises(CartbenchError, match="cluster.absorb_radius must be >= 0"):
         cfg.with_overrides({"cluster.absorb_radius": -1.0})
-    with pytest.raises(CartbenchError, match="ttsa.method must be one of adam, sign, got 'sgd'"):
+    with pytest.raises(CartbenchError,
+                       match="ttsa.method must be one of adam, sign, search, got 'sgd'"):
         cfg.with_overrides({"ttsa.method": "sgd"})
     with pytest.raises(CartbenchError, match="ttsa.rev_step_deg and ttsa.pri_step must be > 0"):
         cfg.with_overrides({"ttsa.pri_step": 0.0})

@@ -178,7 +178,7 @@ class QuarterConfig:
                              f"{self.category_dropout!r}")
 
 
-TTSA_METHODS = ("adam", "sign")
+TTSA_METHODS = ("adam", "sign", "search")
 
 
 @dataclass(frozen=True)
@@ -186,7 +186,9 @@ class TTSAConfig:
     """Test-time State Adaptation (``ttsa.py``). ``method``: ``"sign"`` (the default since the
     eighth session; a Departure, README.md) takes ``steps`` steps of the voted motion against
     the sign of the state gap's gradient, ``rev_step_deg`` degrees (revolute) or ``pri_step``
-    D (prismatic), halved after a step that does not lower the gap; ``"adam"`` takes
+    D (prismatic), halved after a step that does not lower the gap; ``"search"`` (a
+    Departure) takes the same steps without the gradient: it evaluates both directions and
+    keeps the better one if it lowers the gap; ``"adam"`` takes
     ``steps`` Adam steps of learning rate ``lr`` on a copy of the whole motion head (Eq. 6 as
     the paper writes it, and what a stored configuration without ``method`` means)."""
 
@@ -377,7 +379,8 @@ def _default() -> CartConfig:
     # left open laptops turned front to back (README.md "Measured: the front classifier
     # trained longer"). The clustering was chosen on the default preset's validation split
     # (2048 points, parts of at least 64), and so was the median motion vote: README.md
-    # "Measured: clustering at inference". So was nearest_max (tenth session).
+    # "Measured: clustering at inference". So was nearest_max (tenth session), and TTSA by
+    # search with 0.5-degree steps (eleventh session, "Measured: TTSA by search").
     return CartConfig(
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02),
         vote=VoteConfig(motion="median"),
@@ -385,6 +388,7 @@ def _default() -> CartConfig:
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),
         yaw_refine=YawRefineConfig(method="quarter", fallback="footprint"),
+        ttsa=TTSAConfig(method="search", rev_step_deg=0.5, pri_step=0.01),
         stage_schedule="concurrent",
         canonical_yaw=True,
         recipe="default",

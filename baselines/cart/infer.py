@@ -24,7 +24,13 @@ from baselines.cart.config import CartConfig
 from baselines.cart.geometry import move_points, rotate_z
 from baselines.cart.quarter import QuarterNet, pick_front
 from baselines.cart.segnet import SegNet
-from baselines.cart.ttsa import PartJoint, adapt_motion, adapt_motion_by_sign, voted_motion
+from baselines.cart.ttsa import (
+    PartJoint,
+    adapt_motion,
+    adapt_motion_by_search,
+    adapt_motion_by_sign,
+    voted_motion,
+)
 from baselines.cart.yaw import refine_yaw, turn_direction, wrap_angle
 from cartbench.errors import CartbenchError
 
@@ -226,7 +232,12 @@ class CartModel:
             steps = self.cfg.ttsa.steps if ttsa_steps is None else int(ttsa_steps)
             lr = self.cfg.ttsa.lr if ttsa_lr is None else float(ttsa_lr)
             with torch.enable_grad():
-                if self.cfg.ttsa.method == "sign":
+                if self.cfg.ttsa.method == "search":
+                    res = adapt_motion_by_search(self.segnet, pts, parts,
+                                                 [a.motion for a in answers], steps,
+                                                 self.cfg.ttsa.rev_step_deg,
+                                                 self.cfg.ttsa.pri_step)
+                elif self.cfg.ttsa.method == "sign":
                     res = adapt_motion_by_sign(self.segnet, pts, parts,
                                                [a.motion for a in answers], steps,
                                                self.cfg.ttsa.rev_step_deg,

@@ -15,6 +15,12 @@ outside the copy changes, so each sample adapts from the trained head.
 moves each voted motion by a fixed step against the sign of its gradient, halving the step
 after a step that does not lower the gap: Adam's normalised steps keep their size where
 Seg-Net's reading is flat, and carried the motion past the joint's range.
+
+:func:`adapt_motion_by_search` (``ttsa.method = "search"``, a Departure) needs no gradient:
+each step evaluates the gap with each part's motion one step larger and one step smaller
+(one batched Seg-Net pass) and keeps the best of them if it lowers the gap. Seg-Net reads
+voxelised points, so its state is nearly flat in a small motion and its gradient's sign does
+not say which way the gap falls (README.md, "TTSA by search").
 """
 
 from __future__ import annotations
@@ -63,6 +69,17 @@ def _moved(points: torch.Tensor, parts: list[PartJoint], motions: list[torch.Ten
                             part.pivot, phi)
         out = out.index_copy(0, part.index, moved)
     return out
+
+
+def _gaps(segnet: SegNet, points: torch.Tensor, parts: list[PartJoint],
+          motion_sets: torch.Tensor) -> torch.Tensor:
+    """Mean state gap (as :func:`state_gap`) of each row of ``motion_sets`` (S, P), one
+    batched forward pass, no gradient."""
+    clouds = torch.stack([_moved(points, parts, list(row.unbind())) for row in motion_sets])
+    with torch.no_grad():
+        state = segnet(clouds).state
+    gaps = [(state.index_select(1, p.index).mean(dim=1) - p.target_state).abs() for p in parts]
+    return torch.stack(gaps, dim=1).mean(dim=1)
 
 
 def state_gap(segnet: SegNet, points: torch.Tensor, parts: list[PartJoint],
@@ -176,4 +193,35 @@ def adapt_motion_by_sign(segnet: SegNet, points: torch.Tensor, parts: list[PartJ
                 phi, best_gap, grad, best = trial, gap, trial_grad, len(gaps) - 1
             else:
                 size = size / 2
+    return TTSAResult([float(m) for m in phi], gaps, best)
+
+
+def adapt_motion_by_search(segnet: SegNet, points: torch.Tensor, parts: list[PartJoint],
+                           motions: list[float], steps: int, rev_step_deg: float,
+                           pri_step: float) -> TTSAResult:
+    """Refine the voted ``motions`` (rad or D, one per part) on one cloud ``points`` (N, 3)
+    without gradients.
+
+    Each step evaluates, in one batched Seg-Net pass, the motion sets with one part's motion
+    moved by + or - its step size (``rev_step_deg`` degrees for a revolute part,
+    ``pri_step`` D for a prismatic one). The set with the lowest mean gap is kept if it is
+    lower than the current gap; otherwise every step size is halved. ``gaps`` lists the
+    initial gap and then the current gap after each step.
+    """
+    size = torch.tensor([math.radians(rev_step_deg) if p.revolute else pri_step
+                         for p in parts], dtype=points.dtype, device=points.device)
+    phi = torch.tensor(motions, dtype=points.dtype, device=points.device)
+    eye = torch.eye(len(parts), dtype=points.dtype, device=points.device)
+    with _frozen(segnet):
+        best_gap = float(_gaps(segnet, points, parts, phi.unsqueeze(0))[0])
+        gaps, best = [best_gap], 0
+        for _ in range(steps):
+            moves = torch.cat([eye * size, -eye * size])
+            trial = _gaps(segnet, points, parts, phi + moves)
+            j = int(torch.argmin(trial))
+            if float(trial[j]) < best_gap:
+                phi, best_gap, best = phi + moves[j], float(trial[j]), len(gaps)
+            else:
+                size = size / 2
+            gaps.append(best_gap)
     return TTSAResult([float(m) for m in phi], gaps, best)

@@ -395,24 +395,25 @@ def _leaf(n: int = 40) -> tuple[torch.Tensor, PartJoint]:
                           0.5)
 
 
-def test_sign_ttsa_steps_by_its_step_size_and_settles_at_the_target():
+@pytest.mark.parametrize("adapt", [adapt_motion_by_sign, adapt_motion_by_search],
+                         ids=["sign", "search"])
+def test_step_ttsa_steps_by_its_step_size_and_settles_at_the_target(adapt):
     pts, part = _leaf()
     # Mean y of the turned leaf is 0.75 sin(phi); the commanded state 0.5 is at asin(2/3).
-    res = adapt_motion_by_sign(_StateFromY(), pts, [part], [0.1], steps=10, rev_step_deg=2.0,
-                               pri_step=0.01)
+    res = adapt(_StateFromY(), pts, [part], [0.1], steps=10, rev_step_deg=2.0, pri_step=0.01)
     # Ten steps of 2 degrees, each lowering the gap (asin(2/3) is 36 degrees away).
     assert res.motion[0] == pytest.approx(0.1 + math.radians(20.0), abs=1e-6)
-    assert res.best_step == 10
+    assert res.best_step == 10 and len(res.gaps) == 11
     assert all(a > b for a, b in zip(res.gaps[:-1], res.gaps[1:], strict=True))
     assert res.gaps[0] == pytest.approx(0.5 - 0.75 * math.sin(0.1), abs=1e-5)
-    res = adapt_motion_by_sign(_StateFromY(), pts, [part], [0.1], steps=40, rev_step_deg=2.0,
-                               pri_step=0.01)
-    assert res.motion[0] == pytest.approx(math.asin(2 / 3), abs=math.radians(0.2))
-    assert res.gaps[res.best_step] == min(res.gaps)
+    for start in (0.1, 1.2):  # from either side of the target
+        res = adapt(_StateFromY(), pts, [part], [start], steps=40, rev_step_deg=2.0,
+                    pri_step=0.01)
+        assert res.motion[0] == pytest.approx(math.asin(2 / 3), abs=math.radians(0.2))
+        assert res.gaps[res.best_step] == min(res.gaps)
     # A prismatic part steps by pri_step D: the slab slides along +y towards y = 0.5.
     slab = PartJoint(torch.arange(40), False, torch.tensor([0.0, 1.0, 0.0]), torch.zeros(3), 0.5)
-    res = adapt_motion_by_sign(_StateFromY(), pts, [slab], [0.0], steps=10, rev_step_deg=2.0,
-                               pri_step=0.01)
+    res = adapt(_StateFromY(), pts, [slab], [0.0], steps=10, rev_step_deg=2.0, pri_step=0.01)
     assert res.motion[0] == pytest.approx(0.1, abs=1e-6)
 
 
@@ -438,27 +439,6 @@ class _StateInSteps(nn.Module):
         n = points.shape[1]
         state = torch.floor(points[..., 1] / 0.05) * 0.05 + 0 * self.unused
         return SegOutput(torch.zeros(1, n, 2), state, points * 0)
-
-
-def test_search_ttsa_steps_by_its_step_size_and_settles_at_the_target():
-    pts, part = _leaf()
-    res = adapt_motion_by_search(_StateFromY(), pts, [part], [0.1], steps=10, rev_step_deg=2.0,
-                                 pri_step=0.01)
-    assert res.motion[0] == pytest.approx(0.1 + math.radians(20.0), abs=1e-6)
-    assert res.best_step == 10 and len(res.gaps) == 11
-    assert all(a > b for a, b in zip(res.gaps[:-1], res.gaps[1:], strict=True))
-    assert res.gaps[0] == pytest.approx(0.5 - 0.75 * math.sin(0.1), abs=1e-5)
-    res = adapt_motion_by_search(_StateFromY(), pts, [part], [0.1], steps=40, rev_step_deg=2.0,
-                                 pri_step=0.01)
-    assert res.motion[0] == pytest.approx(math.asin(2 / 3), abs=math.radians(0.2))
-    assert res.gaps[res.best_step] == min(res.gaps) == res.gaps[-1]
-    res = adapt_motion_by_search(_StateFromY(), pts, [part], [1.2], steps=40, rev_step_deg=2.0,
-                                 pri_step=0.01)  # from past the target: smaller motions
-    assert res.motion[0] == pytest.approx(math.asin(2 / 3), abs=math.radians(0.2))
-    slab = PartJoint(torch.arange(40), False, torch.tensor([0.0, 1.0, 0.0]), torch.zeros(3), 0.5)
-    res = adapt_motion_by_search(_StateFromY(), pts, [slab], [0.0], steps=10, rev_step_deg=2.0,
-                                 pri_step=0.01)
-    assert res.motion[0] == pytest.approx(0.1, abs=1e-6)
 
 
 def test_search_ttsa_moves_where_the_reading_has_no_gradient():

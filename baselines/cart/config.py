@@ -79,12 +79,16 @@ class ClusterConfig:
     smaller cluster join the nearest kept one instead of becoming static. A command point in
     no cluster takes the cluster nearest to it if that is within ``nearest_max`` D (None, at
     any distance, is what a ``cart.pt`` without the field means), else its 64 nearest
-    points."""
+    points. ``views``: Seg-Net reads the cloud turned about +z by ``views`` angles evenly
+    spaced over 360 degrees and its movable probabilities, states and offsets (turned back)
+    are averaged before clustering (1, the paper's and what a ``cart.pt`` without the field
+    means: the cloud as it is)."""
 
     radius: float = 0.03
     min_points: int = 16
     absorb_radius: float = 0.0
     nearest_max: float | None = None
+    views: int = 1
 
     def __post_init__(self) -> None:
         if not float(self.radius) > 0.0 or int(self.min_points) < 1:
@@ -96,6 +100,8 @@ class ClusterConfig:
         if self.nearest_max is not None and not float(self.nearest_max) >= 0.0:
             raise ValueError(f"cluster.nearest_max must be >= 0 or null (any distance), got "
                              f"{self.nearest_max!r}")
+        if isinstance(self.views, bool) or not isinstance(self.views, int) or self.views < 1:
+            raise ValueError(f"cluster.views must be an integer >= 1, got {self.views!r}")
 
 
 @dataclass(frozen=True)
@@ -380,9 +386,11 @@ def _default() -> CartConfig:
     # trained longer"). The clustering was chosen on the default preset's validation split
     # (2048 points, parts of at least 64), and so was the median motion vote: README.md
     # "Measured: clustering at inference". So was nearest_max (tenth session), and TTSA by
-    # search with 0.5-degree steps (eleventh session, "Measured: TTSA by search").
+    # search with 0.5-degree steps and the 4 Seg-Net views (eleventh session, "Measured: TTSA
+    # by search" and "Measured: Seg-Net read from four turns").
     return CartConfig(
-        cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02),
+        cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
+                              views=4),
         vote=VoteConfig(motion="median"),
         seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),

@@ -129,6 +129,30 @@ def _turned(v: torch.Tensor, angle: float) -> torch.Tensor:
     return rotate_z(v.unsqueeze(0), torch.tensor([angle], dtype=v.dtype, device=v.device))[0]
 
 
+@dataclass
+class SegViews:
+    """Seg-Net's per-point outputs of one cloud averaged over its turned copies:
+    ``movable_prob`` (N,), ``state`` (N,), ``offset`` (N, 3, D, the cloud's frame), and the
+    yaw vote (rad) of the cloud as it is (None without the yaw head)."""
+
+    movable_prob: torch.Tensor
+    state: torch.Tensor
+    offset: torch.Tensor
+    yaw: float | None
+
+
+def read_views(segnet: SegNet, points: torch.Tensor, views: int) -> SegViews:
+    """Seg-Net on ``points`` (N, 3) turned about +z by ``2 pi v / views``, v = 0..views-1, in
+    one batch; offsets are turned back before the mean. The yaw vote is view 0's (the cloud
+    unturned), since the vote is of the cloud's own frame."""
+    angles = torch.arange(views, dtype=points.dtype, device=points.device) * (2 * np.pi / views)
+    turned = rotate_z(points.unsqueeze(0).expand(views, -1, -1), angles)
+    out = segnet(turned)
+    offset = rotate_z(out.offset, -angles).mean(0)
+    yaw = None if out.yaw is None else float(out.yaw[0])
+    return SegViews(out.movable_prob.mean(0), out.state.mean(0), offset, yaw)
+
+
 class CartModel:
     def __init__(self, cfg: CartConfig, K: int, segnet: SegNet | None = None,
                  artnet: ArtNet | None = None, device: str = "cpu") -> None:
@@ -152,16 +176,17 @@ class CartModel:
         voted yaw (rad; None otherwise), from one forward pass, refined as
         ``cfg.yaw_refine`` says (:func:`baselines.cart.yaw.refine_yaw`); ``category`` is the
         sample's, which a front classifier with the category input reads."""
-        out = self.segnet(torch.as_tensor(points, dtype=torch.float32,
-                                          device=self.device).unsqueeze(0))
-        prob = out.movable_prob[0].cpu().numpy()
+        views = read_views(self.segnet, torch.as_tensor(points, dtype=torch.float32,
+                                                        device=self.device),
+                           self.cfg.cluster.views)
+        prob = views.movable_prob.cpu().numpy()
         clusters = cluster_parts(np.asarray(points, np.float64), prob,
-                                 out.offset[0].cpu().numpy(), out.state[0].cpu().numpy(),
+                                 views.offset.cpu().numpy(), views.state.cpu().numpy(),
                                  self.cfg.cluster.radius, self.cfg.cluster.min_points,
                                  self.cfg.cluster.absorb_radius)
-        if out.yaw is None:
+        if views.yaw is None:
             return clusters, None
-        return clusters, self.refined_yaw(points, prob, float(out.yaw[0]), category=category)
+        return clusters, self.refined_yaw(points, prob, views.yaw, category=category)
 
     def refined_yaw(self, points: np.ndarray, movable_prob: np.ndarray, coarse: float,
                     method: str | None = None, category: str | None = None) -> float:

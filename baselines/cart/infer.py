@@ -257,16 +257,11 @@ class CartModel:
             steps = self.cfg.ttsa.steps if ttsa_steps is None else int(ttsa_steps)
             lr = self.cfg.ttsa.lr if ttsa_lr is None else float(ttsa_lr)
             with torch.enable_grad():
-                if self.cfg.ttsa.method == "search":
-                    res = adapt_motion_by_search(self.segnet, pts, parts,
-                                                 [a.motion for a in answers], steps,
-                                                 self.cfg.ttsa.rev_step_deg,
-                                                 self.cfg.ttsa.pri_step)
-                elif self.cfg.ttsa.method == "sign":
-                    res = adapt_motion_by_sign(self.segnet, pts, parts,
-                                               [a.motion for a in answers], steps,
-                                               self.cfg.ttsa.rev_step_deg,
-                                               self.cfg.ttsa.pri_step)
+                if self.cfg.ttsa.method in ("search", "sign"):
+                    adapt = (adapt_motion_by_search if self.cfg.ttsa.method == "search"
+                             else adapt_motion_by_sign)
+                    res = adapt(self.segnet, pts, parts, [a.motion for a in answers], steps,
+                                self.cfg.ttsa.rev_step_deg, self.cfg.ttsa.pri_step)
                 else:
                     feats = [fused[0, c].index_select(0, p.index)
                              for c, p in enumerate(parts)]

@@ -71,23 +71,34 @@ def _moved(points: torch.Tensor, parts: list[PartJoint], motions: list[torch.Ten
     return out
 
 
+def _mean_gaps(state: torch.Tensor, parts: list[PartJoint]) -> torch.Tensor:
+    """Mean over parts of |mean state of the part's points - its commanded state|, for each
+    cloud of Seg-Net's ``state`` (S, N): (S,)."""
+    gaps = [(state.index_select(1, p.index).mean(dim=1) - p.target_state).abs() for p in parts]
+    return torch.stack(gaps, dim=1).mean(dim=1)
+
+
 def _gaps(segnet: SegNet, points: torch.Tensor, parts: list[PartJoint],
           motion_sets: torch.Tensor) -> torch.Tensor:
     """Mean state gap (as :func:`state_gap`) of each row of ``motion_sets`` (S, P), one
     batched forward pass, no gradient."""
     clouds = torch.stack([_moved(points, parts, list(row.unbind())) for row in motion_sets])
     with torch.no_grad():
-        state = segnet(clouds).state
-    gaps = [(state.index_select(1, p.index).mean(dim=1) - p.target_state).abs() for p in parts]
-    return torch.stack(gaps, dim=1).mean(dim=1)
+        return _mean_gaps(segnet(clouds).state, parts)
 
 
 def state_gap(segnet: SegNet, points: torch.Tensor, parts: list[PartJoint],
               motions: list[torch.Tensor]) -> torch.Tensor:
     """Mean |Seg-Net state of each moved part - its commanded state| (differentiable)."""
-    out = segnet(_moved(points, parts, motions).unsqueeze(0))
-    gaps = [(out.state[0].index_select(0, p.index).mean() - p.target_state).abs() for p in parts]
-    return torch.stack(gaps).mean()
+    return _mean_gaps(segnet(_moved(points, parts, motions).unsqueeze(0)).state, parts)[0]
+
+
+def _step_sizes(parts: list[PartJoint], rev_step_deg: float, pri_step: float,
+                like: torch.Tensor) -> torch.Tensor:
+    """Each part's step (P,): ``rev_step_deg`` in rad for a revolute part, ``pri_step`` D
+    for a prismatic one, in ``like``'s dtype and device."""
+    return torch.tensor([math.radians(rev_step_deg) if p.revolute else pri_step for p in parts],
+                        dtype=like.dtype, device=like.device)
 
 
 def voted_motion(motions: torch.Tensor, how: str) -> torch.Tensor:
@@ -168,8 +179,7 @@ def adapt_motion_by_sign(segnet: SegNet, points: torch.Tensor, parts: list[PartJ
     instead of drifting where Seg-Net's reading is flat. Equivalent to steps on the motion
     head's output bias, one per part; ``gaps`` lists every evaluated set, initial first.
     """
-    size = torch.tensor([math.radians(rev_step_deg) if p.revolute else pri_step
-                         for p in parts], dtype=points.dtype, device=points.device)
+    size = _step_sizes(parts, rev_step_deg, pri_step, points)
 
     def gap_and_grad(phi: torch.Tensor, need_grad: bool = True
                      ) -> tuple[float, torch.Tensor | None]:
@@ -208,8 +218,7 @@ def adapt_motion_by_search(segnet: SegNet, points: torch.Tensor, parts: list[Par
     lower than the current gap; otherwise every step size is halved. ``gaps`` lists the
     initial gap and then the current gap after each step.
     """
-    size = torch.tensor([math.radians(rev_step_deg) if p.revolute else pri_step
-                         for p in parts], dtype=points.dtype, device=points.device)
+    size = _step_sizes(parts, rev_step_deg, pri_step, points)
     phi = torch.tensor(motions, dtype=points.dtype, device=points.device)
     eye = torch.eye(len(parts), dtype=points.dtype, device=points.device)
     with _frozen(segnet):

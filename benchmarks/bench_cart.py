@@ -28,6 +28,7 @@ from baselines.cart.checkpoint import load_cart
 from baselines.cart.config import recipe
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
+from baselines.cart.ranges import JointRanges
 from cartbench.data import open_split
 from cartbench.data.torch_dataset import CartDataset, collate
 
@@ -57,7 +58,8 @@ def main() -> int:
     ds = CartDataset(args.data)
     bs = cfg.seg_train.batch_size
     batch = collate([ds[i] for i in range(min(bs, len(ds)))])
-    model = CartModel(cfg, ds.info.K)
+    # Untrained networks time the same inference as trained ones; the ranges come from --data.
+    model = CartModel(cfg, ds.info.K, joint_ranges=JointRanges.from_split(args.data))
 
     seg_opt = torch.optim.Adam(model.segnet.parameters(), 1e-3)
 

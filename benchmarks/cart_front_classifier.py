@@ -79,7 +79,7 @@ def with_classifier(weights: str, train: str, recipe_name: str, seed: int | None
     if sets:
         cfg = cfg.with_overrides(sets)
     torch.manual_seed(cfg.seed)  # the classifier starts as train_cart's would
-    model = CartModel(cfg, old.K)
+    model = CartModel(cfg, old.K, joint_ranges=old.joint_ranges)
     model.segnet.load_state_dict(old.segnet.state_dict())
     model.artnet.load_state_dict(old.artnet.state_dict())
     log = train_quarter(model.quarter, FrontClouds(train, CartDataset(train).rows), cfg)

@@ -17,6 +17,7 @@ from baselines.cart.config import CartConfig, ClusterConfig, recipe
 from baselines.cart.geometry import foot_on_axis, move_points, rodrigues, rotate_z
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
+from baselines.cart.ranges import JointRanges
 from baselines.cart.segnet import SegNet, SegOutput
 from baselines.cart.ttsa import (
     PartJoint,
@@ -515,6 +516,7 @@ def test_config_round_trip_and_overrides():
     assert recipe("paper").ttsa.method == recipe("tiny").ttsa.method == "sign"
     legacy = cfg.to_dict()
     del legacy["ttsa"]["method"]  # a configuration stored before ttsa.method existed
+    del legacy["vote"]["state_weight_revolute"], legacy["vote"]["state_weight_prismatic"]
     assert CartConfig.from_dict(legacy).ttsa.method == "adam"
     del legacy["cluster"]["absorb_radius"]  # stored before cluster.absorb_radius existed
     assert CartConfig.from_dict(legacy).cluster.absorb_radius == 0.0
@@ -591,5 +593,6 @@ def test_train_cart_with_all_part_commands(tiny_split):
                                          "art_train.steps": 3})
     model, log = train_cart(tiny_split["train"], cfg)
     assert log["artnet"]["steps"] == 3
+    assert model.joint_ranges == JointRanges.from_split(tiny_split["train"])
     with pytest.raises(CartbenchError, match="art_commands must be"):
         recipe("tiny").with_overrides({"art_commands": "some"})

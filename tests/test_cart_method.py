@@ -177,6 +177,21 @@ def test_a_model_for_another_K_is_refused(trained):
         method.predict(sample)
 
 
+def test_the_checkpoint_keeps_its_joint_ranges_through_a_device_move(trained, tiny_split):
+    from baselines.cart.ranges import JointRanges
+
+    method = get_method("cart")()
+    method.load(trained / "final" / "state")
+    assert method.model.joint_ranges == JointRanges.from_split(tiny_split["train"])
+    method.model.device = "another device"  # as a model loaded for another device would be
+    pts = np.zeros((16, 3), np.float32)
+    sample = InputSample("s/0/000000", "cabinet", pts,
+                         (InputCommand(0, pts[0], 1, 0.25),), K=3, row=0, seed=0)
+    moved = method._ready_model(sample)
+    assert moved.device == method.device
+    assert moved.joint_ranges == JointRanges.from_split(tiny_split["train"])
+
+
 def test_state_difference_shares_carts_segnet_and_refuses_another_recipes(trained, tiny_split,
                                                                           tmp_path):
     import torch

@@ -2,7 +2,8 @@
 
 Contents (a ``torch.save`` dict): ``format`` ``"cart-weights/1"``, ``config`` (the full
 :class:`CartConfig` as a dict), ``K``, ``num_points``, ``train_fingerprint`` (the training
-split's fingerprint), ``train_log`` and the two ``state_dict``s. :func:`load_cart` refuses a
+split's fingerprint), ``train_log``, ``joint_ranges`` (``ranges.py``; absent in files that
+predate it) and the two ``state_dict``s. :func:`load_cart` refuses a
 file of another format and, given ``expected_K``, a model trained for a different K.
 """
 
@@ -16,6 +17,7 @@ import torch
 
 from baselines.cart.config import CartConfig
 from baselines.cart.infer import CartModel
+from baselines.cart.ranges import JointRanges
 from cartbench.errors import CartbenchError
 
 FORMAT = "cart-weights/1"
@@ -29,6 +31,7 @@ def save_cart(path: str | os.PathLike, model: CartModel, *, train_fingerprint: s
         "format": FORMAT, "config": model.cfg.to_dict(), "K": model.K,
         "num_points": int(num_points), "train_fingerprint": str(train_fingerprint),
         "train_log": train_log or {},
+        **({} if model.joint_ranges is None else {"joint_ranges": model.joint_ranges.to_dict()}),
         "segnet": model.segnet.state_dict(), "artnet": model.artnet.state_dict(),
         **({} if model.quarter is None else {"quarter": model.quarter.state_dict()}),
     }, path)
@@ -51,7 +54,9 @@ def load_cart(path: str | os.PathLike, *, expected_K: int | None = None, device:
         raise CartbenchError(
             f"{path}: this Cart model was trained for K = {K} state nodes, but the data has "
             f"K = {int(expected_K)}; train a model on data with K = {int(expected_K)}")
-    model = CartModel(CartConfig.from_dict(blob["config"]), K, device=device)
+    ranges = blob.get("joint_ranges")
+    model = CartModel(CartConfig.from_dict(blob["config"]), K, device=device,
+                      joint_ranges=None if ranges is None else JointRanges.from_dict(ranges))
     try:
         model.segnet.load_state_dict(blob["segnet"])
         model.artnet.load_state_dict(blob["artnet"])

@@ -25,12 +25,14 @@ from scipy.spatial import cKDTree
 @dataclass
 class Clusters:
     """``labels`` (N,) int64, 0 = static, 1..M parts; per part (index m-1): ``state``,
-    ``confidence``, ``size``."""
+    ``confidence``, ``size``; ``point_state`` (N,): Seg-Net's per-point states that the part
+    states were voted from (None where not kept)."""
 
     labels: np.ndarray
     state: np.ndarray
     confidence: np.ndarray
     size: np.ndarray
+    point_state: np.ndarray | None = None
 
     @property
     def num_parts(self) -> int:
@@ -67,7 +69,7 @@ def cluster_parts(points: np.ndarray, movable_prob: np.ndarray, offset: np.ndarr
     labels = np.zeros(n, np.int64)
     movable = np.nonzero(movable_prob > 0.5)[0]
     if len(movable) == 0:
-        return Clusters(labels, np.zeros(0), np.zeros(0), np.zeros(0, np.int64))
+        return Clusters(labels, np.zeros(0), np.zeros(0), np.zeros(0, np.int64), state)
     shifted = points[movable] + offset[movable]
     pairs = cKDTree(shifted).query_pairs(radius, output_type="ndarray")
     m = len(movable)
@@ -88,7 +90,8 @@ def cluster_parts(points: np.ndarray, movable_prob: np.ndarray, offset: np.ndarr
         states.append(float(np.median(state[rows])))
         confs.append(float(np.mean(movable_prob[rows])))
         counts.append(len(rows))
-    return Clusters(labels, np.asarray(states), np.asarray(confs), np.asarray(counts, np.int64))
+    return Clusters(labels, np.asarray(states), np.asarray(confs), np.asarray(counts, np.int64),
+                    state)
 
 
 def _absorb(shifted: np.ndarray, comp: np.ndarray, kept_components: np.ndarray,

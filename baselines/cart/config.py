@@ -112,11 +112,26 @@ class VoteConfig:
     eigenvector of their sum of ``u u^T``), oriented to the side of their mean, so votes
     split between ``u`` and ``-u`` give the line, not a tilted short mean. The motion's vote
     is the same in both. ``motion``: the per-point motions are averaged (``"mean"``, the
-    paper's) or their median is taken (``"median"``, an option)."""
+    paper's) or their median is taken (``"median"``, an option).
+
+    ``state_weight_revolute`` / ``state_weight_prismatic`` (in [0, 1]; 0, the paper's and what
+    older checkpoints mean): the command's motion is ``(1 - w) * phi_art + w * (k / (K - 1) -
+    s) * R``, a blend of Art-Net's voted motion with the one that Seg-Net's state ``s`` of the
+    part (the median over its points) and the category's joint range ``R`` learnt from the
+    training split (``ranges.py``) give; README.md "Motion from Seg-Net's state"."""
     axis: str = "mean"
     motion: str = "mean"
+    state_weight_revolute: float = 0.0
+    state_weight_prismatic: float = 0.0
+
+    def state_weight(self, revolute: bool) -> float:
+        return float(self.state_weight_revolute if revolute else self.state_weight_prismatic)
 
     def __post_init__(self) -> None:
+        for name in ("state_weight_revolute", "state_weight_prismatic"):
+            w = getattr(self, name)
+            if not 0.0 <= float(w) <= 1.0:
+                raise ValueError(f"vote.{name} must be in [0, 1], got {w!r}")
         if self.axis not in AXIS_VOTES:
             raise ValueError(f"vote.axis must be one of {', '.join(AXIS_VOTES)}, "
                              f"got {self.axis!r}")
@@ -294,6 +309,15 @@ class CartConfig:
             raise ValueError("yaw_refine.method 'quarter' needs the front classifier: "
                              "canonical_yaw true and quarter_train.steps > 0 (a checkpoint "
                              "trained without it can use 'planes' or 'none')")
+        if (self.vote.state_weight(True) > 0 or self.vote.state_weight(False) > 0) and \
+                self.artnet.axis_loss != "signed":
+            raise ValueError(f"vote.state_weight_* > 0 needs artnet.axis_loss 'signed' (an axis "
+                             f"that points the way the part opens), got "
+                             f"{self.artnet.axis_loss!r}")
+        if (self.vote.state_weight(True) > 0 or self.vote.state_weight(False) > 0) and \
+                self.ttsa.method == "adam":
+            raise ValueError("vote.state_weight_* > 0 needs ttsa.method 'search' or 'sign' (the "
+                             "'adam' method re-votes the motion head, which drops the blend)")
         if not 0.0 <= float(self.seg_articulation_prob) <= 1.0:
             raise ValueError(f"seg_articulation_prob must be in [0, 1], got "
                              f"{self.seg_articulation_prob!r}")
@@ -387,11 +411,12 @@ def _default() -> CartConfig:
     # (2048 points, parts of at least 64), and so was the median motion vote: README.md
     # "Measured: clustering at inference". So was nearest_max (tenth session), and TTSA by
     # search with 0.5-degree steps and the 4 Seg-Net views (eleventh session, "Measured: TTSA
-    # by search" and "Measured: Seg-Net read from four turns").
+    # by search" and "Measured: Seg-Net read from four turns"), and the motion weights of
+    # Seg-Net's state (twelfth session, "Motion from Seg-Net's state").
     return CartConfig(
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
                               views=4),
-        vote=VoteConfig(motion="median"),
+        vote=VoteConfig(motion="median", state_weight_revolute=0.2, state_weight_prismatic=1.0),
         seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),

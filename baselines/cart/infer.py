@@ -23,6 +23,7 @@ from baselines.cart.clustering import Clusters, cluster_parts
 from baselines.cart.config import CartConfig
 from baselines.cart.geometry import move_points, rotate_z
 from baselines.cart.quarter import QuarterNet, pick_front
+from baselines.cart.ranges import JointRanges
 from baselines.cart.segnet import SegNet
 from baselines.cart.ttsa import (
     PartJoint,
@@ -153,10 +154,23 @@ def read_views(segnet: SegNet, points: torch.Tensor, views: int) -> SegViews:
     return SegViews(out.movable_prob.mean(0), out.state.mean(0), offset, yaw)
 
 
+def blended_motion(art_motion: float, state: float, target_state: float, joint_range: float,
+                   weight: float) -> float:
+    """``(1 - weight) * art_motion + weight * (target_state - state) * joint_range``: Art-Net's
+    motion blended with the one that takes a part at normalised ``state`` to ``target_state``
+    over a range ``joint_range`` (rad or D, like the motions), along an axis that points the
+    way the part opens."""
+    return (1.0 - weight) * float(art_motion) + weight * (target_state - state) * joint_range
+
+
 class CartModel:
     def __init__(self, cfg: CartConfig, K: int, segnet: SegNet | None = None,
-                 artnet: ArtNet | None = None, device: str = "cpu") -> None:
+                 artnet: ArtNet | None = None, device: str = "cpu",
+                 joint_ranges: JointRanges | None = None) -> None:
         self.cfg, self.K, self.device = cfg, int(K), device
+        #: The training split's joint ranges (``ranges.py``), which ``vote.state_weight_*``
+        #: needs; None in a checkpoint that predates them.
+        self.joint_ranges = joint_ranges
         self.segnet = (segnet or SegNet(cfg.segnet, yaw_head=cfg.canonical_yaw)).to(device)
         self.artnet = (artnet or ArtNet(cfg.artnet, K)).to(device)
         #: The front classifier (``quarter.py``); None unless ``cfg.has_quarter``.
@@ -206,6 +220,22 @@ class CartModel:
                                                category)))
         return coarse
 
+    def joint_range(self, category: str | None, revolute: bool) -> float:
+        """The training split's median range (rad or D) of such a joint in ``category``."""
+        if self.joint_ranges is None:
+            raise CartbenchError("vote.state_weight_* > 0 needs the training split's joint "
+                                 "ranges, which this checkpoint does not carry (trained before "
+                                 "they were stored); set vote.state_weight_revolute and "
+                                 "vote.state_weight_prismatic to 0, or retrain")
+        return self.joint_ranges.range_of(category, "revolute" if revolute else "prismatic")
+
+    @staticmethod
+    def part_state(clusters: Clusters, index: np.ndarray) -> float:
+        """Seg-Net's normalised state of the part of points ``index``: their median."""
+        if clusters.point_state is None:
+            raise CartbenchError("the clusters carry no per-point states")
+        return float(np.median(clusters.point_state[index]))
+
     def to_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:
         """Vectors or points (..., 3) of the sample frame in Art-Net's frame: turned by
         ``-yaw`` about +z into the estimated object frame, or unchanged when ``yaw`` is None."""
@@ -246,6 +276,11 @@ class CartModel:
                 self.cfg.vote.axis, self.cfg.vote.motion)
             parts.append(PartJoint(idx, revolute, axis, pivot if revolute else axis * 0,
                                    k / (self.K - 1), signs, self.cfg.vote.motion))
+            weight = self.cfg.vote.state_weight(revolute)
+            if weight > 0:
+                motion = blended_motion(float(motion), self.part_state(clusters, idx_np),
+                                        k / (self.K - 1),
+                                        self.joint_range(category, revolute), weight)
             out_axis = self.from_art_frame(axis, yaw)
             out_pivot = None if pivot is None else self.from_art_frame(pivot, yaw)
             answers.append(CommandAnswer(

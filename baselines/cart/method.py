@@ -200,7 +200,8 @@ class CartMethod(Predictor):
                 f"Cart model was trained for K = {self.model.K}; train one on K = {sample.K} data")
         if self.model.device != self.device:
             self.model = CartModel(self.model.cfg, self.model.K, self.model.segnet.to(self.device),
-                                   self.model.artnet.to(self.device), device=self.device)
+                                   self.model.artnet.to(self.device), device=self.device,
+                                   joint_ranges=self.model.joint_ranges)
         return self.model
 
     def predict(self, sample: InputSample) -> SamplePredictionOut:

@@ -36,6 +36,7 @@ from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
 from baselines.cart.progress import DEFAULT_EVERY, StageProgress
 from baselines.cart.quarter import QuarterNet, category_codes, quarter_terms
+from baselines.cart.ranges import JointRanges
 from baselines.cart.segnet import SegNet
 from baselines.common.schedule import cosine_lr, stage_progress
 from cartbench.data import open_split
@@ -493,6 +494,7 @@ def train_cart(train_path: str | os.PathLike, cfg: CartConfig, *, device: str = 
     resumed = model is not None
     if model is None:
         model = CartModel(cfg, ds.info.K, device=device)
+    model.joint_ranges = JointRanges.from_split(train_path)
 
     def progress(stage: str) -> StageProgress | None:
         if progress_dir is None:

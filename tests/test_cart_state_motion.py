@@ -117,6 +117,9 @@ def test_state_weight_settings_are_checked_and_default_to_the_paper():
         cfg.with_overrides({"artnet.axis_loss": "sign_agnostic"})
     with pytest.raises(CartbenchError, match="needs ttsa.method 'search' or 'sign'"):
         cfg.with_overrides({"ttsa.method": "adam"})
+    only_prismatic = cfg.with_overrides({"vote.state_weight_revolute": 0.0})
+    with pytest.raises(CartbenchError, match="needs ttsa.method 'search' or 'sign'"):
+        only_prismatic.with_overrides({"ttsa.method": "adam"})
     assert cfg.with_overrides({"ttsa.method": "adam", "vote.state_weight_revolute": 0.0,
                                "vote.state_weight_prismatic": 0.0}).ttsa.method == "adam"
 

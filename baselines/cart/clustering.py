@@ -26,17 +26,21 @@ from scipy.spatial import cKDTree
 class Clusters:
     """``labels`` (N,) int64, 0 = static, 1..M parts; per part (index m-1): ``state``,
     ``confidence``, ``size``; ``point_state`` (N,): Seg-Net's per-point states that the part
-    states were voted from (None where not kept)."""
+    states were voted from."""
 
     labels: np.ndarray
     state: np.ndarray
     confidence: np.ndarray
     size: np.ndarray
-    point_state: np.ndarray | None = None
+    point_state: np.ndarray
 
     @property
     def num_parts(self) -> int:
         return int(len(self.size))
+
+    def state_of(self, index: np.ndarray) -> float:
+        """Seg-Net's state of the points ``index``, voted as a cluster's: their median."""
+        return float(np.median(self.point_state[index]))
 
     def part_of_point(self, points: np.ndarray, index: int, fallback_k: int = 64,
                       nearest_max: float | None = None) -> np.ndarray:

@@ -229,13 +229,6 @@ class CartModel:
                                  "vote.state_weight_prismatic to 0, or retrain")
         return self.joint_ranges.range_of(category, "revolute" if revolute else "prismatic")
 
-    @staticmethod
-    def part_state(clusters: Clusters, index: np.ndarray) -> float:
-        """Seg-Net's normalised state of the part of points ``index``: their median."""
-        if clusters.point_state is None:
-            raise CartbenchError("the clusters carry no per-point states")
-        return float(np.median(clusters.point_state[index]))
-
     def to_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:
         """Vectors or points (..., 3) of the sample frame in Art-Net's frame: turned by
         ``-yaw`` about +z into the estimated object frame, or unchanged when ``yaw`` is None."""
@@ -278,7 +271,7 @@ class CartModel:
                                    k / (self.K - 1), signs, self.cfg.vote.motion))
             weight = self.cfg.vote.state_weight(revolute)
             if weight > 0:
-                motion = blended_motion(float(motion), self.part_state(clusters, idx_np),
+                motion = blended_motion(float(motion), clusters.state_of(idx_np),
                                         k / (self.K - 1),
                                         self.joint_range(category, revolute), weight)
             out_axis = self.from_art_frame(axis, yaw)

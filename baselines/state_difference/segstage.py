@@ -32,11 +32,10 @@ def seg_step(segnet: SegNet, batch: Batch, device: str = "cpu") -> dict[str, tor
 
 @dataclass
 class Segmented:
-    """One cloud after Seg-Net: clusters (labels 0..M), per-point predicted state and
-    movable probability."""
+    """One cloud after Seg-Net: clusters (labels 0..M, with the per-point predicted states)
+    and the per-point movable probability."""
 
     clusters: Clusters
-    state: np.ndarray
     movable_prob: np.ndarray
 
     def part_points(self, points: np.ndarray, index: int) -> np.ndarray:
@@ -44,7 +43,7 @@ class Segmented:
 
     def part_state(self, idx: np.ndarray) -> float:
         """Median predicted state of points ``idx`` (Cart's per-part vote)."""
-        return float(np.median(self.state[idx])) if len(idx) else 0.0
+        return self.clusters.state_of(idx) if len(idx) else 0.0
 
 
 @torch.no_grad()
@@ -61,7 +60,7 @@ def segment(segnet: SegNet, points: np.ndarray, cluster: ClusterConfig,
         pts = np.asarray(points[i], np.float64)
         cl = cluster_parts(pts, prob[i], off[i], st[i], cluster.radius, cluster.min_points,
                            cluster.absorb_radius)
-        res.append(Segmented(cl, st[i], prob[i]))
+        res.append(Segmented(cl, prob[i]))
     return res
 
 

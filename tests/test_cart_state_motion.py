@@ -134,3 +134,12 @@ def test_weights_file_carries_the_joint_ranges(tmp_path):
     loaded, _ = load_cart(save_cart(tmp_path / "old.pt", blend, train_fingerprint="sha256:abc",
                                     num_points=300))
     assert loaded.joint_ranges is None
+    blob = torch.load(path, weights_only=True)
+    blob["joint_ranges"] = {"overall": {"revolute": 1.57}}  # no "by_category"
+    torch.save(blob, tmp_path / "broken.pt")
+    with pytest.raises(CartbenchError, match="broken.pt: expected 'joint_ranges'"):
+        load_cart(tmp_path / "broken.pt")
+    blob["joint_ranges"] = {"by_category": {"cabinet/revolute": float("nan")}, "overall": {}}
+    torch.save(blob, tmp_path / "nan.pt")
+    with pytest.raises(CartbenchError, match="positive joint range for by_category"):
+        load_cart(tmp_path / "nan.pt")

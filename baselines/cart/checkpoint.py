@@ -55,8 +55,14 @@ def load_cart(path: str | os.PathLike, *, expected_K: int | None = None, device:
             f"{path}: this Cart model was trained for K = {K} state nodes, but the data has "
             f"K = {int(expected_K)}; train a model on data with K = {int(expected_K)}")
     ranges = blob.get("joint_ranges")
+    try:
+        ranges = None if ranges is None else JointRanges.from_dict(ranges)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise CartbenchError(f"{path}: expected 'joint_ranges' as {{'by_category': {{...}}, "
+                             f"'overall': {{...}}}} of positive floats, got {ranges!r} "
+                             f"({exc})") from exc
     model = CartModel(CartConfig.from_dict(blob["config"]), K, device=device,
-                      joint_ranges=None if ranges is None else JointRanges.from_dict(ranges))
+                      joint_ranges=ranges)
     try:
         model.segnet.load_state_dict(blob["segnet"])
         model.artnet.load_state_dict(blob["artnet"])

@@ -31,6 +31,13 @@ class JointRanges:
     by_category: dict[str, float] = field(default_factory=dict)
     overall: dict[str, float] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        for name in ("by_category", "overall"):
+            for key, value in getattr(self, name).items():
+                if not (np.isfinite(value) and value > 0):
+                    raise ValueError(f"expected a positive joint range for {name}[{key!r}], "
+                                     f"got {value!r}")
+
     def range_of(self, category: str | None, joint_type: str) -> float:
         """The range of a ``joint_type`` part of ``category`` (None: any category)."""
         key = f"{category}/{joint_type}"

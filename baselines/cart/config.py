@@ -21,6 +21,8 @@ MOTION_VOTES = ("mean", "median")
 STAGE_SCHEDULES = ("sequential", "concurrent")
 #: How Art-Net's training epochs draw the clouds (see :class:`CartConfig`).
 ART_BALANCES = ("none", "columns")
+#: How Seg-Net's state and offset terms weigh the movable points (see :class:`CartConfig`).
+SEG_POINT_WEIGHTS = ("point", "part")
 #: What a stored configuration that predates ``artnet.axis_loss`` was trained with.
 LEGACY_AXIS_LOSS = "signed"
 #: The TTSA a stored configuration that predates ``ttsa.method`` ran (so its results rebuild).
@@ -118,11 +120,16 @@ class VoteConfig:
     older checkpoints mean): the command's motion is ``(1 - w) * phi_art + w * (k / (K - 1) -
     s) * R``, a blend of Art-Net's voted motion with the one that Seg-Net's state ``s`` of the
     part (the median over its points) and the category's joint range ``R`` learnt from the
-    training split (``ranges.py``) give; README.md "Motion from Seg-Net's state"."""
+    training split (``ranges.py``) give; README.md "Motion from Seg-Net's state".
+
+    ``hinge_split`` (D; 0 = off, the paper's and what older checkpoints mean): a revolute
+    part whose points' predicted hinge lines fall in two groups more than this far apart is
+    split, and the command is voted over the command point's group (``joint_split.py``)."""
     axis: str = "mean"
     motion: str = "mean"
     state_weight_revolute: float = 0.0
     state_weight_prismatic: float = 0.0
+    hinge_split: float = 0.0
 
     def state_weight(self, revolute: bool) -> float:
         return float(self.state_weight_revolute if revolute else self.state_weight_prismatic)
@@ -132,6 +139,9 @@ class VoteConfig:
             w = getattr(self, name)
             if not 0.0 <= float(w) <= 1.0:
                 raise ValueError(f"vote.{name} must be in [0, 1], got {w!r}")
+        if not float(self.hinge_split) >= 0.0:
+            raise ValueError(f"vote.hinge_split must be >= 0 (0 = off), got "
+                             f"{self.hinge_split!r}")
         if self.axis not in AXIS_VOTES:
             raise ValueError(f"vote.axis must be one of {', '.join(AXIS_VOTES)}, "
                              f"got {self.axis!r}")
@@ -272,6 +282,10 @@ class CartConfig:
     #: Seg-Net articulation augmentation: the probability that each movable part of a training
     #: cloud is moved rigidly to a random state (``articulate.py``; 0 = the file's clouds only).
     seg_articulation_prob: float = 0.0
+    #: How Seg-Net's state and offset terms weigh the movable points: ``"point"`` (each the
+    #: same, the paper's and what older checkpoints mean) or ``"part"`` (each part of a cloud
+    #: the same in total, ``losses.seg_loss``).
+    seg_point_weight: str = "point"
     #: Yaw canonicalisation (README.md "Art-Net in an estimated canonical frame"): Seg-Net gets a
     #: head that votes the cloud's yaw (trained on the training file's ``yaw``), and Art-Net
     #: works in the object frame that yaw gives (trained on the true yaw turned by a uniform
@@ -291,6 +305,9 @@ class CartConfig:
     recipe: str = "custom"
 
     def __post_init__(self) -> None:
+        if self.seg_point_weight not in SEG_POINT_WEIGHTS:
+            raise ValueError(f"seg_point_weight must be one of {', '.join(SEG_POINT_WEIGHTS)}, "
+                             f"got {self.seg_point_weight!r}")
         if self.art_commands not in ("given", "all_parts"):
             raise ValueError(f"art_commands must be 'given' or 'all_parts', got "
                              f"{self.art_commands!r}")
@@ -411,11 +428,13 @@ def _default() -> CartConfig:
     # "Measured: clustering at inference". So was nearest_max (tenth session), and TTSA by
     # search with 0.5-degree steps and the 4 Seg-Net views (eleventh session, "Measured: TTSA
     # by search" and "Measured: Seg-Net read from four turns"), and the motion weights of
-    # Seg-Net's state (twelfth session, "Motion from Seg-Net's state").
+    # Seg-Net's state (twelfth session, "Motion from Seg-Net's state"), and the hinge split
+    # (thirteenth session, "Measured: a part split by its hinges").
     return CartConfig(
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
                               views=4),
-        vote=VoteConfig(motion="median", state_weight_revolute=0.2, state_weight_prismatic=1.0),
+        vote=VoteConfig(motion="median", state_weight_revolute=0.2, state_weight_prismatic=1.0,
+                        hinge_split=0.45),
         seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),

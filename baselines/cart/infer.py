@@ -22,6 +22,7 @@ from baselines.cart.artnet import ArtNet, ArtOutput
 from baselines.cart.clustering import Clusters, cluster_parts
 from baselines.cart.config import CartConfig
 from baselines.cart.geometry import move_points, rotate_z
+from baselines.cart.joint_split import split_by_hinge
 from baselines.cart.quarter import QuarterNet, pick_front
 from baselines.cart.ranges import JointRanges
 from baselines.cart.segnet import SegNet
@@ -163,6 +164,28 @@ def blended_motion(art_motion: float, state: float, target_state: float, joint_r
     return (1.0 - weight) * float(art_motion) + weight * (target_state - state) * joint_range
 
 
+def split_labels(clusters: Clusters, splits: list[tuple[np.ndarray, np.ndarray]],
+                 conf: dict[int, float], state: dict[int, float]) -> np.ndarray:
+    """The cluster labels (N,) with the points of each split part (``(cluster's points, kept
+    points)``, ``vote.hinge_split``) that were not kept given a new label, the next free one:
+    a cluster whose points predict two hinges is two parts. ``conf`` and ``state`` (label ->
+    value) are updated in place: the new part takes its cluster's confidence and both parts'
+    states are re-voted from their own points (``Clusters.state_of``)."""
+    labels = clusters.labels.copy()
+    for whole, kept in splits:
+        lab = int(labels[kept[0]])
+        rest = np.setdiff1d(whole, kept)
+        rest = rest[labels[rest] == lab]
+        if lab == 0 or len(rest) == 0:
+            continue
+        new = int(labels.max()) + 1
+        labels[rest] = new
+        conf[new] = conf[lab]
+        state[new] = clusters.state_of(rest)
+        state[lab] = clusters.state_of(np.flatnonzero(labels == lab))
+    return labels
+
+
 class CartModel:
     def __init__(self, cfg: CartConfig, K: int, segnet: SegNet | None = None,
                  artnet: ArtNet | None = None, device: str = "cpu",
@@ -229,6 +252,18 @@ class CartModel:
                                  "vote.state_weight_prismatic to 0, or retrain")
         return self.joint_ranges.range_of(category, "revolute" if revolute else "prismatic")
 
+    def hinge_part(self, out: ArtOutput, c: int, part_index: np.ndarray, pts: torch.Tensor,
+                   command_point: int) -> np.ndarray:
+        """The points of ``part_index`` that share the command point's hinge, by Art-Net's
+        revolute predictions ``out`` for command ``c`` on the cloud ``pts`` (Art-Net's frame)
+        (:func:`baselines.cart.joint_split.split_by_hinge`, ``cfg.vote.hinge_split``)."""
+        idx = torch.as_tensor(part_index, device=self.device)
+        feet = pts[idx] + out.proj_dist[0, c, idx, None] * out.proj_dir[0, c, idx]
+        return split_by_hinge(pts.cpu().numpy(), part_index, feet.cpu().double().numpy(),
+                              out.revolute_axis[0, c, idx].cpu().double().numpy(),
+                              command_point, self.cfg.vote.hinge_split,
+                              self.cfg.cluster.min_points)
+
     def to_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:
         """Vectors or points (..., 3) of the sample frame in Art-Net's frame: turned by
         ``-yaw`` about +z into the estimated object frame, or unchanged when ``yaw`` is None."""
@@ -260,13 +295,23 @@ class CartModel:
             feats = self.artnet.point_features(pts.unsqueeze(0), mask)
             fused = self.artnet.fuse(feats, nodes)
             out = self.artnet.decode(fused)
+        def vote_part(c: int, idx: torch.Tensor):
+            return vote(out, c, idx, pts, self.cfg.artnet.axis_loss == "sign_agnostic",
+                        self.cfg.vote.axis, self.cfg.vote.motion)
+
         parts, answers = [], []
-        for c, (_pi, k) in enumerate(commands):
+        splits: list[tuple[np.ndarray, np.ndarray]] = []  # (cluster, kept) of split parts
+        for c, (pi, k) in enumerate(commands):
             idx_np = part_idx[c]
             idx = torch.as_tensor(idx_np, device=self.device)
-            revolute, axis, pivot, motion, signs = vote(
-                out, c, idx, pts, self.cfg.artnet.axis_loss == "sign_agnostic",
-                self.cfg.vote.axis, self.cfg.vote.motion)
+            revolute, axis, pivot, motion, signs = vote_part(c, idx)
+            if revolute and self.cfg.vote.hinge_split > 0:
+                kept = self.hinge_part(out, c, idx_np, pts, int(pi))
+                if len(kept) < len(idx_np):
+                    splits.append((idx_np, kept))
+                    idx_np = part_idx[c] = kept
+                    idx = torch.as_tensor(idx_np, device=self.device)
+                    revolute, axis, pivot, motion, signs = vote_part(c, idx)
             parts.append(PartJoint(idx, revolute, axis, pivot if revolute else axis * 0,
                                    k / (self.K - 1), signs, self.cfg.vote.motion))
             weight = self.cfg.vote.state_weight(revolute)
@@ -307,4 +352,6 @@ class CartModel:
         labels = clusters.labels
         conf = {m + 1: float(clusters.confidence[m]) for m in range(clusters.num_parts)}
         state = {m + 1: float(clusters.state[m]) for m in range(clusters.num_parts)}
+        if splits:
+            labels = split_labels(clusters, splits, conf, state)
         return CartAnswer(labels, conf, state, answers, moved.cpu().numpy(), yaw)

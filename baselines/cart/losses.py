@@ -31,17 +31,36 @@ def yaw_loss(yaw_vec: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
     return safe_arccos(F.cosine_similarity(yaw_vec, target, dim=-1, eps=1e-8)).mean()
 
 
+def part_weights(part: torch.Tensor) -> torch.Tensor:
+    """Weights (M,) summing to 1 that give each part the same total: ``part`` (M,) holds the
+    (cloud, part) key of M points, and a point's weight is ``1 / (parts * its part's points)``."""
+    _, inverse, counts = torch.unique(part, return_inverse=True, return_counts=True)
+    return 1.0 / (counts[inverse].to(torch.float32) * len(counts))
+
+
 def seg_loss(out: SegOutput, movable: torch.Tensor, state: torch.Tensor,
-             offset: torch.Tensor, yaw: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+             offset: torch.Tensor, yaw: torch.Tensor | None = None,
+             part: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """``movable`` (B, N) {0, 1}, ``state`` (B, N), ``offset`` (B, N, 3) ground truth; with
-    ``yaw`` (B,) rad and a Seg-Net yaw head, also the yaw term (:func:`yaw_loss`)."""
+    ``yaw`` (B,) rad and a Seg-Net yaw head, also the yaw term (:func:`yaw_loss`).
+
+    The state and offset terms average over the movable points, each counting the same (the
+    paper's), or, given ``part`` (B, N) integer part ids (0 = static), each *part* counting
+    the same (:func:`part_weights`; ``CartConfig.seg_point_weight = "part"``), so that a
+    thin temple or a small drawer is not outweighed by a fridge door."""
     lc = F.cross_entropy(out.logits.reshape(-1, 2), movable.reshape(-1).long())
     m = movable.reshape(-1) > 0
     if m.any():
-        ls = (out.state.reshape(-1)[m] - state.reshape(-1)[m]).abs().mean()
+        if part is None:
+            w = torch.full((int(m.sum()),), 1.0 / float(m.sum()), device=state.device)
+        else:
+            cloud = torch.arange(part.shape[0], device=part.device)[:, None].expand_as(part)
+            key = cloud.reshape(-1)[m] * (int(part.max()) + 1) + part.reshape(-1)[m].long()
+            w = part_weights(key)
+        ls = (w * (out.state.reshape(-1)[m] - state.reshape(-1)[m]).abs()).sum()
         po, go = out.offset.reshape(-1, 3)[m], offset.reshape(-1, 3)[m]
-        lo_dist = (po - go).abs().sum(-1).mean()
-        lo_dir = -F.cosine_similarity(po, go, dim=-1, eps=1e-8).mean()
+        lo_dist = (w * (po - go).abs().sum(-1)).sum()
+        lo_dir = -(w * F.cosine_similarity(po, go, dim=-1, eps=1e-8)).sum()
     else:
         ls = lo_dist = lo_dir = out.state.sum() * 0
     terms = {"total": lc + ls + lo_dist + lo_dir, "class": lc, "state": ls,

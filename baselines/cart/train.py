@@ -323,7 +323,8 @@ def train_segnet(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str =
     def step(batch: dict) -> dict[str, torch.Tensor]:
         b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
         return seg_loss(segnet(b["points"]), b["point_movable"], b["point_state"],
-                        b["point_offset"], batch_yaw(b) if cfg.canonical_yaw else None)
+                        b["point_offset"], batch_yaw(b) if cfg.canonical_yaw else None,
+                        b["point_part"] if cfg.seg_point_weight == "part" else None)
 
     return _stage_loop("segnet", cfg.seg_train, segnet, ds, cfg.seed, rng, step, on_step,
                        progress)

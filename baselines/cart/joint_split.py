@@ -1,8 +1,8 @@
 """A revolute part whose points predict two hinges is two parts: keep the command point's.
 
 Seg-Net's clusters can merge two parts whose offset-shifted points meet, such as the two
-temples of a pair of eyeglasses folded towards each other. Art-Net then reads both as the
-commanded part, but its per-point predictions still tell them apart: each point's foot on its
+temples of a pair of eyeglasses folded towards each other. Art-Net's vote then averages over
+both, but its per-point predictions still tell them apart: each point's foot on its
 predicted axis lies on its own part's hinge line, and the two hinge lines are far apart. The
 part's points are split in two by their feet (2-means in the plane normal to the part's axis
 line, so feet sliding along one hinge stay together). Where the two groups' centres are more
@@ -37,6 +37,8 @@ def two_means(x: np.ndarray) -> np.ndarray:
         new = (np.linalg.norm(x - b, axis=1) < np.linalg.norm(x - a, axis=1)).astype(np.int64)
         if not new.any() or new.all():
             return new
+        if np.array_equal(new, labels):
+            break
         labels = new
         a, b = x[labels == 0].mean(0), x[labels == 1].mean(0)
     return labels

@@ -22,8 +22,7 @@ ITERATIONS = 10
 def hinge_plane_coordinates(feet: np.ndarray, axes: np.ndarray) -> np.ndarray:
     """``feet`` (M, 3) D with the component along the axes' principal line (from ``axes``
     (M, 3), signs ignored) removed: points of one hinge line map to one spot."""
-    _, _, vt = np.linalg.svd(axes, full_matrices=False)
-    line = vt[0] / max(np.linalg.norm(vt[0]), 1e-12)
+    line = np.linalg.svd(axes, full_matrices=False)[2][0]  # unit: a row of an orthonormal V^T
     return feet - np.outer(feet @ line, line)
 
 

@@ -315,3 +315,40 @@ def test_without_vertical_planes_the_classifier_turns_the_footprint_or_the_vote(
     assert CartConfig.from_dict(old).yaw_refine.fallback == "vote"
     with pytest.raises(CartbenchError, match="yaw_refine.fallback must be one of"):
         recipe("tiny").with_overrides({"yaw_refine.fallback": "hull"})
+
+
+def test_the_agreeing_turn_direction_feeds_the_front_classifier():
+    """``yaw_refine.base = "agree"`` (the default recipe's since the fifteenth session): the
+    candidates the classifier scores are the quarter turns of whichever of the plane and
+    footprint directions is nearer Seg-Net's vote; ``"planes"`` (what a ``cart.pt`` without
+    the field means) turns the planes' direction whatever the vote. A static plate with a
+    vertical panel turned 30 degrees on it: the planes are the panel's, the footprint the
+    plate's."""
+    torch.manual_seed(0)
+    rng = np.random.default_rng(10)
+    a, b = rng.uniform(-1, 1, (2, 600, 1))
+    top = a * np.array([0.2, 0, 0]) + b * np.array([0, 0.13, 0])
+    c, d = rng.uniform(-1, 1, (2, 400, 1))
+    panel = _turn(np.array([0, 0, 0.1]) + c * np.array([0.08, 0, 0]) + d * np.array([0, 0, 0.1]),
+                  math.radians(30))
+    yaw = 0.5
+    pts = _turn(np.concatenate([top, panel]), yaw).astype(np.float32)
+    prob = np.zeros(len(pts))
+    planes, foot = plane_direction(pts, prob), footprint_direction(pts, prob)
+    assert abs(float(wrap_angle(4 * (planes - foot))) / 4) > math.radians(25)
+    near_plate, near_panel = yaw - math.radians(3), yaw + math.radians(28)
+    expected = {("agree", near_plate): foot, ("agree", near_panel): planes,
+                ("planes", near_plate): planes, ("planes", near_panel): planes}
+    for (base, vote), turn in expected.items():
+        model = CartModel(_quarter_cfg().with_overrides({"yaw_refine.base": base,
+                                                         "yaw_refine.fallback": "footprint"}),
+                          3).eval()
+        got = model.refined_yaw(pts, prob, vote)
+        assert got == pytest.approx(float(wrap_angle(pick_front(model.quarter, pts, prob,
+                                                                turn))))
+    assert recipe("default").yaw_refine.base == "agree"
+    old = recipe("default").to_dict()
+    del old["yaw_refine"]["base"]
+    assert CartConfig.from_dict(old).yaw_refine.base == "planes"
+    with pytest.raises(CartbenchError, match="yaw_refine.base must be one of"):
+        recipe("tiny").with_overrides({"yaw_refine.base": "hull"})

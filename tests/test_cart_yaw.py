@@ -9,8 +9,10 @@ import pytest
 
 from baselines.cart.yaw import (
     footprint_direction,
+    nearest_direction,
     plane_direction,
     plane_normals,
+    quarter_offset,
     quarter_turn_direction,
     refine_yaw,
     turn_direction,
@@ -141,3 +143,60 @@ def test_without_vertical_planes_the_fallback_turns_the_footprint_or_the_vote():
     box = _turn(_box(rng), yaw)  # with planes, both fallbacks give the planes' direction
     assert turn_direction(box, np.zeros(len(box)), coarse, "footprint") == plane_direction(
         box, np.zeros(len(box)))
+
+
+def test_quarter_offset_and_the_nearest_direction_modulo_a_quarter_turn():
+    assert float(quarter_offset(math.radians(100))) == pytest.approx(math.radians(10))
+    assert float(quarter_offset(math.radians(-50))) == pytest.approx(math.radians(40))
+    assert float(quarter_offset(math.radians(45))) == pytest.approx(math.radians(-45))
+    # 40 degrees is 83 degrees from -43, which is -7 modulo a quarter turn: nearer than -6,
+    # which is 37 degrees away.
+    a, b = math.radians(40), math.radians(-6)
+    assert nearest_direction([b, a], math.radians(-43)) == a
+    assert nearest_direction([a, b], math.radians(0)) == b
+    assert nearest_direction([None, b], math.radians(40)) == b
+    assert nearest_direction([None, None], 0.3) is None
+    assert nearest_direction([a, a + math.pi / 2], a) == a  # a tie keeps the first
+
+
+def _plate_with_skewed_panel(rng, yaw, skew):
+    """A static plate 0.4 (x) by 0.26 (y) with a static vertical panel standing on it, turned
+    ``skew`` rad from the plate's sides and inside its outline; all turned by ``yaw``. The
+    panel's faces are the only vertical planes (like a table's inner board); the plate sets
+    the footprint."""
+    top = _face(rng, np.zeros(3), np.array([0.2, 0, 0]), np.array([0, 0.13, 0]), 600)
+    panel = _turn(_face(rng, np.array([0, 0, 0.1]), np.array([0.08, 0, 0]),
+                        np.array([0, 0, 0.1]), 400), skew)
+    return _turn(np.concatenate([top, panel]), yaw)
+
+
+@pytest.mark.parametrize("yaw", [0.2, -1.9])
+def test_agree_takes_the_direction_nearer_the_vote_of_planes_and_footprint(yaw):
+    """``base = "agree"``: the panel's planes peak 30 degrees off the plate, so with a vote
+    near the plate's sides the footprint wins, with one near the panel the planes do;
+    ``"planes"`` takes the panel whatever the vote."""
+    skew = math.radians(30)
+    pts = _plate_with_skewed_panel(np.random.default_rng(9), yaw, skew)
+    prob = np.zeros(len(pts))
+    planes, foot = plane_direction(pts, prob), footprint_direction(pts, prob)
+    assert abs(float(quarter_offset(planes - yaw - skew))) < math.radians(1.5)
+    assert abs(float(quarter_offset(foot - yaw))) < math.radians(1.5)
+    near_plate, near_panel = yaw + math.radians(95), yaw + skew - math.radians(4)
+    assert turn_direction(pts, prob, near_plate, "footprint", "agree") == foot
+    assert turn_direction(pts, prob, near_panel, "footprint", "agree") == planes
+    assert turn_direction(pts, prob, near_plate, "footprint", "planes") == planes
+    got = refine_yaw(pts, prob, near_plate, base="agree")
+    assert float(wrap_angle(got - (yaw + math.pi / 2))) == pytest.approx(0.0,
+                                                                       abs=math.radians(1.5))
+    assert abs(float(quarter_offset(refine_yaw(pts, prob, near_plate) - yaw - skew))) < (
+        math.radians(1.5))
+    with pytest.raises(ValueError, match="yaw_refine.base must be 'planes' or 'agree'"):
+        turn_direction(pts, prob, near_plate, "footprint", "hull")
+
+
+def test_agree_turns_the_vote_where_neither_direction_is_found():
+    two = np.array([[0.0, 0.0, 0.0], [0.3, 0.1, 0.0]])  # too few points for either
+    assert plane_direction(two, np.zeros(2)) is None
+    assert footprint_direction(two, np.zeros(2)) is None
+    assert turn_direction(two, np.zeros(2), 0.7, "footprint", "agree") == 0.7
+    assert refine_yaw(two, np.zeros(2), 0.7, base="agree") == 0.7

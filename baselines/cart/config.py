@@ -155,6 +155,7 @@ YAW_REFINES = ("quarter", "planes", "none")
 
 #: Where a cloud has no vertical planes, what direction is turned (see YawRefineConfig).
 YAW_FALLBACKS = ("vote", "footprint")
+YAW_BASES = ("planes", "agree")
 
 
 @dataclass(frozen=True)
@@ -166,9 +167,14 @@ class YawRefineConfig:
     is. ``fallback``, for a cloud with too few flat vertical points: ``"vote"`` turns
     Seg-Net's estimate itself (what a ``cart.pt`` without the field means), ``"footprint"``
     the direction of the smallest rectangle around the static points seen from above
-    (``yaw.footprint_direction``)."""
+    (``yaw.footprint_direction``). ``base``: ``"planes"`` (what a ``cart.pt`` without the
+    field means) takes the vertical-plane direction, and ``fallback`` only where it is not
+    found; ``"agree"`` finds both the plane and the footprint direction and takes the one
+    nearer Seg-Net's estimate modulo a quarter turn (``yaw.nearest_direction``; Seg-Net's
+    estimate itself where neither is found, so ``fallback`` does not apply)."""
     method: str = "planes"
     fallback: str = "vote"
+    base: str = "planes"
 
     def __post_init__(self) -> None:
         if self.method not in YAW_REFINES:
@@ -177,6 +183,9 @@ class YawRefineConfig:
         if self.fallback not in YAW_FALLBACKS:
             raise ValueError(f"yaw_refine.fallback must be one of {', '.join(YAW_FALLBACKS)}, "
                              f"got {self.fallback!r}")
+        if self.base not in YAW_BASES:
+            raise ValueError(f"yaw_refine.base must be one of {', '.join(YAW_BASES)}, got "
+                             f"{self.base!r}")
 
 
 @dataclass(frozen=True)
@@ -429,7 +438,9 @@ def _default() -> CartConfig:
     # search with 0.5-degree steps and the 4 Seg-Net views (eleventh session, "Measured: TTSA
     # by search" and "Measured: Seg-Net read from four turns"), and the motion weights of
     # Seg-Net's state (twelfth session, "Motion from Seg-Net's state"), and the hinge split
-    # (thirteenth session, "Measured: a part split by its hinges").
+    # (thirteenth session, "Measured: a part split by its hinges"), and the turn direction
+    # that agrees with Seg-Net's yaw (fifteenth session, "Measured: the turn direction that
+    # agrees with Seg-Net").
     return CartConfig(
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
                               views=4),
@@ -438,7 +449,7 @@ def _default() -> CartConfig:
         seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
         art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),
-        yaw_refine=YawRefineConfig(method="quarter", fallback="footprint"),
+        yaw_refine=YawRefineConfig(method="quarter", fallback="footprint", base="agree"),
         ttsa=TTSAConfig(method="search", rev_step_deg=0.5, pri_step=0.01),
         stage_schedule="concurrent",
         canonical_yaw=True,
@@ -489,7 +500,8 @@ def recipe(name: str) -> CartConfig:
     return RECIPES[name]()
 
 
-__all__ = ["ART_BALANCES", "AXIS_LOSSES", "AXIS_VOTES", "TTSA_METHODS", "YAW_REFINES",
+__all__ = ["ART_BALANCES", "AXIS_LOSSES", "AXIS_VOTES", "TTSA_METHODS", "YAW_BASES",
+           "YAW_REFINES",
            "ArtNetConfig",
            "CartConfig", "ClusterConfig", "LEGACY_AXIS_LOSS", "LEGACY_TTSA_METHOD",
            "QuarterConfig", "RECIPES", "SegNetConfig", "StageConfig", "TTSAConfig",

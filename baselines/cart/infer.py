@@ -231,15 +231,15 @@ class CartModel:
         ``method`` (``cfg.yaw_refine.method`` when None; see :meth:`segment_and_yaw`), with
         Seg-Net's ``movable_prob`` (N,) and the sample's ``category``."""
         method = self.cfg.yaw_refine.method if method is None else method
-        fallback = self.cfg.yaw_refine.fallback
+        fallback, base = self.cfg.yaw_refine.fallback, self.cfg.yaw_refine.base
         if method == "planes":
-            return refine_yaw(points, movable_prob, coarse, fallback)
+            return refine_yaw(points, movable_prob, coarse, fallback, base)
         if method == "quarter":
             if self.quarter is None:
                 raise CartbenchError("yaw refinement 'quarter' needs a model with the front "
                                      "classifier (quarter_train.steps > 0)")
-            base = turn_direction(points, movable_prob, coarse, fallback)
-            return float(wrap_angle(pick_front(self.quarter, points, movable_prob, base,
+            turn = turn_direction(points, movable_prob, coarse, fallback, base)
+            return float(wrap_angle(pick_front(self.quarter, points, movable_prob, turn,
                                                category)))
         return coarse
 

@@ -10,7 +10,11 @@ nearest to Seg-Net's estimate (``yaw_refine.method = "planes"``), or the one the
 classifier of ``quarter.py`` picks (``"quarter"``). A cloud with too few such points (a
 laptop with its lid down has hardly a vertical face) turns Seg-Net's estimate, or, with
 ``yaw_refine.fallback = "footprint"``, :func:`footprint_direction`: the direction of the
-smallest-area rectangle around its static points seen from above.
+smallest-area rectangle around its static points seen from above. With
+``yaw_refine.base = "agree"`` both directions are found, and the one nearer Seg-Net's estimate
+(modulo a quarter turn) is taken: the flat points of some tables and cabinets (legs, inner
+shelves, an open door's edge) peak 16-43 degrees off the body's axes while the footprint does
+not (README.md, "Measured: the turn direction that agrees with Seg-Net").
 Angles in rad; points in D, sample frame.
 """
 
@@ -104,31 +108,58 @@ def footprint_direction(points: np.ndarray, movable_prob: np.ndarray, *,
     return float((best + np.pi / 4) % (np.pi / 2) - np.pi / 4)
 
 
+def quarter_offset(a: np.ndarray | float) -> np.ndarray | float:
+    """Angles (rad) modulo a quarter turn, wrapped into [-pi/4, pi/4)."""
+    return (np.asarray(a) + np.pi / 4) % (np.pi / 2) - np.pi / 4
+
+
+def nearest_direction(candidates: list[float | None], coarse_yaw: float) -> float | None:
+    """Of the directions ``candidates`` (rad, each up to a quarter turn; None = not found),
+    the first of those nearest ``coarse_yaw`` modulo a quarter turn; None when all are None."""
+    found = [float(d) for d in candidates if d is not None]
+    if not found:
+        return None
+    return min(found, key=lambda d: abs(float(quarter_offset(d - coarse_yaw))))
+
+
 def _geometric_direction(points: np.ndarray, movable_prob: np.ndarray, fallback: str,
+                         base: str = "planes", coarse_yaw: float | None = None,
                          **plane_settings) -> float | None:
-    base = plane_direction(points, movable_prob, **plane_settings)
-    if base is None and fallback == "footprint":
-        base = footprint_direction(points, movable_prob)
-    return base
+    planes = plane_direction(points, movable_prob, **plane_settings)
+    if base == "agree":
+        if coarse_yaw is None:
+            raise ValueError("yaw_refine.base 'agree' needs Seg-Net's yaw estimate")
+        return nearest_direction([planes, footprint_direction(points, movable_prob)],
+                                 coarse_yaw)
+    if base != "planes":
+        raise ValueError(f"yaw_refine.base must be 'planes' or 'agree', got {base!r}")
+    if planes is None and fallback == "footprint":
+        planes = footprint_direction(points, movable_prob)
+    return planes
 
 
 def turn_direction(points: np.ndarray, movable_prob: np.ndarray, coarse_yaw: float,
-                   fallback: str = "vote", **plane_settings) -> float:
+                   fallback: str = "vote", base: str = "planes", **plane_settings) -> float:
     """The direction (rad) whose quarter turns are the candidate yaws of the cloud
-    ``points`` (N, 3): its :func:`plane_direction` (``plane_settings`` are its keywords), or
-    where it has too few flat vertical points, ``coarse_yaw`` (``fallback = "vote"``) or its
-    :func:`footprint_direction` (``"footprint"``; ``coarse_yaw`` where that is None too)."""
-    base = _geometric_direction(points, movable_prob, fallback, **plane_settings)
-    return float(coarse_yaw) if base is None else base
+    ``points`` (N, 3). ``base = "planes"``: its :func:`plane_direction` (``plane_settings``
+    are its keywords), or where it has too few flat vertical points, ``coarse_yaw``
+    (``fallback = "vote"``) or its :func:`footprint_direction` (``"footprint"``;
+    ``coarse_yaw`` where that is None too). ``base = "agree"``: of the plane and footprint
+    directions, the one nearer ``coarse_yaw`` modulo a quarter turn (:func:`nearest_direction`;
+    ``coarse_yaw`` where neither is found)."""
+    d = _geometric_direction(points, movable_prob, fallback, base, coarse_yaw,
+                             **plane_settings)
+    return float(coarse_yaw) if d is None else d
 
 
 def refine_yaw(points: np.ndarray, movable_prob: np.ndarray, coarse_yaw: float,
-               fallback: str = "vote", **plane_settings) -> float:
+               fallback: str = "vote", base: str = "planes", **plane_settings) -> float:
     """Seg-Net's ``coarse_yaw`` (rad) snapped to the nearest quarter turn of the cloud's
-    :func:`turn_direction` (``plane_settings`` are :func:`plane_direction`'s keywords);
+    :func:`turn_direction` (``fallback``, ``base`` and ``plane_settings`` as there);
     ``coarse_yaw`` unchanged where that direction is ``coarse_yaw`` itself."""
-    base = _geometric_direction(points, movable_prob, fallback, **plane_settings)
-    if base is None:
+    d = _geometric_direction(points, movable_prob, fallback, base, coarse_yaw,
+                             **plane_settings)
+    if d is None:
         return float(coarse_yaw)
-    turns = base + np.arange(-4, 5) * (np.pi / 2)
+    turns = d + np.arange(-4, 5) * (np.pi / 2)
     return float(wrap_angle(turns[int(np.argmin(np.abs(wrap_angle(turns - coarse_yaw))))]))

@@ -51,6 +51,11 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
+def quarter_offset(a: np.ndarray | float) -> np.ndarray | float:
+    """Angles (rad) modulo a quarter turn, wrapped into [-pi/4, pi/4)."""
+    return (np.asarray(a) + np.pi / 4) % (np.pi / 2) - np.pi / 4
+
+
 def quarter_turn_direction(azimuth: np.ndarray, kappa: float) -> float:
     """The mode (rad, in [-pi/4, pi/4)) of directions ``azimuth`` (M,) taken modulo a
     quarter turn: the peak of ``sum exp(kappa (cos 4 (a - g) - 1))`` over a 0.25-degree grid."""
@@ -105,12 +110,7 @@ def footprint_direction(points: np.ndarray, movable_prob: np.ndarray, *,
     v = -s * hull[None, :, 0] + c * hull[None, :, 1]
     area = np.ptp(u, 1) * np.ptp(v, 1)
     best = float(angle[int(np.argmin(area))])
-    return float((best + np.pi / 4) % (np.pi / 2) - np.pi / 4)
-
-
-def quarter_offset(a: np.ndarray | float) -> np.ndarray | float:
-    """Angles (rad) modulo a quarter turn, wrapped into [-pi/4, pi/4)."""
-    return (np.asarray(a) + np.pi / 4) % (np.pi / 2) - np.pi / 4
+    return float(quarter_offset(best))
 
 
 def nearest_direction(candidates: list[float | None], coarse_yaw: float) -> float | None:

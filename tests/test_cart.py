@@ -159,17 +159,19 @@ def test_predict_passes_the_nearest_cluster_limit(tiny_split, monkeypatch):
     seen = []
     original = Clusters.part_of_point
 
-    def spy(self, points, index, fallback_k=64, nearest_max=None):
-        seen.append(nearest_max)
-        return original(self, points, index, fallback_k, nearest_max)
+    def spy(self, points, index, fallback_k=64, nearest_max=None, command_thresholds=()):
+        seen.append((nearest_max, command_thresholds))
+        return original(self, points, index, fallback_k, nearest_max, command_thresholds)
 
     monkeypatch.setattr(Clusters, "part_of_point", spy)
     torch.manual_seed(0)
-    model = CartModel(recipe("tiny").with_overrides({"cluster.nearest_max": 0.07}), K=3).eval()
+    model = CartModel(recipe("tiny").with_overrides({"cluster.nearest_max": 0.07,
+                                                     "cluster.command_thresholds": [0.3]}),
+                      K=3).eval()
     with open_split(tiny_split["test"]) as f:
         s = f.sample(0)
     model.predict(s.points, [(s.commands[0].point_index, 2)], ttsa=False)
-    assert seen == [0.07]
+    assert seen == [(0.07, (0.3,))]
     assert recipe("tiny").cluster.nearest_max is None
     old = recipe("default").to_dict()
     del old["cluster"]["nearest_max"]  # a cart.pt saved before the field

@@ -80,10 +80,13 @@ class ClusterConfig:
     cluster ``min_points``; ``absorb_radius`` (D, 0 = off, the paper's) lets the points of a
     smaller cluster join the nearest kept one instead of becoming static. A command point in
     no cluster takes the cluster nearest to it if that is within ``nearest_max`` D (None, at
-    any distance, is what a ``cart.pt`` without the field means), else its 64 nearest
-    points. ``views``: Seg-Net reads the cloud turned about +z by ``views`` angles evenly
-    spaced over 360 degrees and its movable probabilities, states and offsets (turned back)
-    are averaged before clustering (1, the paper's and what a ``cart.pt`` without the field
+    any distance, is what a ``cart.pt`` without the field means), else the first cluster
+    holding it when the cloud is re-clustered with each movable threshold of
+    ``command_thresholds`` in turn (decreasing, each in (0, 0.5); (), off, is what a
+    ``cart.pt`` without the field means), else its 64 nearest points. ``views``: Seg-Net
+    reads the cloud turned about +z by ``views`` angles evenly spaced over 360 degrees and
+    its movable probabilities, states and offsets (turned back) are averaged before
+    clustering (1, the paper's and what a ``cart.pt`` without the field
     means: the cloud as it is)."""
 
     radius: float = 0.03
@@ -91,6 +94,7 @@ class ClusterConfig:
     absorb_radius: float = 0.0
     nearest_max: float | None = None
     views: int = 1
+    command_thresholds: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if not float(self.radius) > 0.0 or int(self.min_points) < 1:
@@ -104,6 +108,12 @@ class ClusterConfig:
                              f"{self.nearest_max!r}")
         if isinstance(self.views, bool) or not isinstance(self.views, int) or self.views < 1:
             raise ValueError(f"cluster.views must be an integer >= 1, got {self.views!r}")
+        t = self.command_thresholds
+        if (not isinstance(t, tuple) or not all(isinstance(x, (int, float)) and 0.0 < x < 0.5
+                                                for x in t)
+                or any(b >= a for a, b in zip(t[:-1], t[1:], strict=True))):
+            raise ValueError("cluster.command_thresholds must be decreasing movable "
+                             f"probabilities, each in (0, 0.5), got {t!r}")
 
 
 @dataclass(frozen=True)
@@ -426,12 +436,13 @@ _NESTED = {
 
 def _default() -> CartConfig:
     # Sized for a 2-core CPU and the default preset (2700 training clouds of 2048 points): the
-    # two stages run at once, one core each (stage_schedule "concurrent"), Seg-Net about 23 min
-    # and Art-Net about 25 min on an idle machine; the caps keep a slower or busier machine
-    # within 30 min (a cap that bites is recorded in the training log). The front classifier
-    # trains first in Seg-Net's process, so Seg-Net's cap is 4 min shorter. Its 3000 steps
-    # took 268-303 s with the other core busy, so that cap can stop it a little short; 1200
-    # left open laptops turned front to back (README.md "Measured: the front classifier
+    # two stages run at once, one core each (stage_schedule "concurrent"); the sixteenth
+    # session's steps (6000 and 5000, 4400 and 3400 before) took Seg-Net about 23 min after
+    # the front classifier's 3 and Art-Net about 26.5 min; the caps keep a slower or busier
+    # machine within 30 min (a cap that bites is recorded in the training log). The front
+    # classifier trains first in Seg-Net's process, so Seg-Net's cap is 4 min shorter. Its
+    # 3000 steps took 268-303 s with the other core busy, so that cap can stop it a little
+    # short; 1200 left open laptops turned front to back (README.md "Measured: the front classifier
     # trained longer"). The clustering was chosen on the default preset's validation split
     # (2048 points, parts of at least 64), and so was the median motion vote: README.md
     # "Measured: clustering at inference". So was nearest_max (tenth session), and TTSA by
@@ -440,14 +451,15 @@ def _default() -> CartConfig:
     # Seg-Net's state (twelfth session, "Motion from Seg-Net's state"), and the hinge split
     # (thirteenth session, "Measured: a part split by its hinges"), and the turn direction
     # that agrees with Seg-Net's yaw (fifteenth session, "Measured: the turn direction that
-    # agrees with Seg-Net").
+    # agrees with Seg-Net"), and the longer plan and the command thresholds (sixteenth
+    # session, "Measured: a longer plan, and a command point read as static").
     return CartConfig(
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
-                              views=4),
+                              views=4, command_thresholds=(0.4, 0.3, 0.2, 0.1)),
         vote=VoteConfig(motion="median", state_weight_revolute=0.2, state_weight_prismatic=1.0,
                         hinge_split=0.45),
-        seg_train=StageConfig(steps=4400, batch_size=8, lr=2e-3, max_minutes=23.0),
-        art_train=StageConfig(steps=3400, batch_size=8, lr=1e-3, max_minutes=27.0),
+        seg_train=StageConfig(steps=6000, batch_size=8, lr=2e-3, max_minutes=24.5),
+        art_train=StageConfig(steps=5000, batch_size=8, lr=1e-3, max_minutes=28.5),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),
         yaw_refine=YawRefineConfig(method="quarter", fallback="footprint", base="agree"),
         ttsa=TTSAConfig(method="search", rev_step_deg=0.5, pri_step=0.01),

@@ -286,7 +286,8 @@ class CartModel:
         pts = self.to_art_frame(torch.as_tensor(pts_np, device=self.device), yaw)
         nodes = torch.tensor([[k for _, k in commands]], device=self.device)
         part_idx = [clusters.part_of_point(pts_np, int(pi),
-                                           nearest_max=self.cfg.cluster.nearest_max)
+                                           nearest_max=self.cfg.cluster.nearest_max,
+                                           command_thresholds=self.cfg.cluster.command_thresholds)
                     for pi, _ in commands]
         mask = torch.zeros((1, len(commands), len(pts_np)), dtype=torch.bool, device=self.device)
         for c, idx_np in enumerate(part_idx):

@@ -5,6 +5,9 @@
 library objects per category; a few seconds). It maps "train", "val", "test", "test_public",
 "test_private" to file paths. Tests must not modify those files: copy them first.
 
+``cart_default_without``: ``(section, field) -> CartConfig``, the Cart ``default`` recipe read
+back as a ``cart.pt`` saved before ``section.field`` existed would be (the field left out).
+
 The suite runs torch single-threaded (``OMP_NUM_THREADS=1``, set below).
 """
 
@@ -30,6 +33,18 @@ def tiny_split(tmp_path_factory) -> dict[str, Path]:
                                     library_per_category=3)
     report = generate(config, tmp_path_factory.mktemp("tiny_split"), progress=False)
     return {name: Path(path) for name, path in report.files.items()}
+
+
+@pytest.fixture
+def cart_default_without():
+    from baselines.cart.config import CartConfig, recipe
+
+    def build(section: str, field: str) -> CartConfig:
+        stored = recipe("default").to_dict()
+        del stored[section][field]
+        return CartConfig.from_dict(stored)
+
+    return build
 
 
 @pytest.fixture(autouse=True)

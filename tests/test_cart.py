@@ -152,7 +152,7 @@ def test_predict_votes_the_motion_as_configured(tiny_split):
     assert a_mean.motion != pytest.approx(a_med.motion, abs=1e-6)
 
 
-def test_predict_passes_the_nearest_cluster_limit(tiny_split, monkeypatch):
+def test_predict_passes_the_nearest_cluster_limit(tiny_split, monkeypatch, cart_default_without):
     from baselines.cart.clustering import Clusters
     from cartbench.data import open_split
 
@@ -173,9 +173,7 @@ def test_predict_passes_the_nearest_cluster_limit(tiny_split, monkeypatch):
     model.predict(s.points, [(s.commands[0].point_index, 2)], ttsa=False)
     assert seen == [(0.07, (0.3,))]
     assert recipe("tiny").cluster.nearest_max is None
-    old = recipe("default").to_dict()
-    del old["cluster"]["nearest_max"]  # a cart.pt saved before the field
-    assert CartConfig.from_dict(old).cluster.nearest_max is None
+    assert cart_default_without("cluster", "nearest_max").cluster.nearest_max is None
 
 
 def test_rodrigues_and_motion_conventions():

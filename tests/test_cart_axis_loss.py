@@ -202,14 +202,12 @@ def test_median_motion_vote_ignores_outlying_points():
         voted_motion(motions, "mode")
 
 
-def test_motion_vote_setting_checked_defaults_and_older_checkpoints():
+def test_motion_vote_setting_checked_defaults_and_older_checkpoints(cart_default_without):
     assert recipe("default").vote.motion == "median"
     assert recipe("tiny").vote.motion == recipe("paper").vote.motion == "mean"
     with pytest.raises(CartbenchError, match="vote.motion must be one of mean, median"):
         recipe("tiny").with_overrides({"vote.motion": "mode"})
-    legacy = recipe("default").to_dict()
-    del legacy["vote"]["motion"]  # stored before vote.motion existed
-    assert CartConfig.from_dict(legacy).vote.motion == "mean"
+    assert cart_default_without("vote", "motion").vote.motion == "mean"
 
 
 def test_ttsa_votes_the_motion_as_the_vote_does():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from baselines.cart.clustering import Clusters, cluster_parts
-from baselines.cart.config import CartConfig, ClusterConfig, recipe
+from baselines.cart.config import ClusterConfig, recipe
 
 
 def _cloud(weak_prob: float):
@@ -64,7 +64,7 @@ def test_the_lower_threshold_cluster_is_clustered_as_the_first():
     assert bare.recluster_holding(cmd, (0.2,)) is None
 
 
-def test_command_thresholds_config():
+def test_command_thresholds_config(cart_default_without):
     assert ClusterConfig().command_thresholds == ()
     assert ClusterConfig(command_thresholds=(0.3, 0.1)).command_thresholds == (0.3, 0.1)
     for bad in [(0.5,), (0.0,), (0.1, 0.3), (0.2, 0.2), [0.3]]:
@@ -74,6 +74,4 @@ def test_command_thresholds_config():
     assert recipe("tiny").cluster.command_thresholds == ()
     cfg = recipe("default").with_overrides({"cluster.command_thresholds": [0.3, 0.1]})
     assert cfg.cluster.command_thresholds == (0.3, 0.1)
-    old = recipe("default").to_dict()
-    del old["cluster"]["command_thresholds"]  # a cart.pt saved before the field
-    assert CartConfig.from_dict(old).cluster.command_thresholds == ()
+    assert cart_default_without("cluster", "command_thresholds").cluster.command_thresholds == ()

@@ -184,12 +184,10 @@ def test_predict_does_not_split_when_off_or_prismatic(tiny_split, monkeypatch):
     assert prismatic.predict(points, [(pi, 2)], ttsa=False).commands[0].joint_type == "prismatic"
 
 
-def test_hinge_split_setting_is_checked_and_off_by_default():
+def test_hinge_split_setting_is_checked_and_off_by_default(cart_default_without):
     assert CartConfig().vote.hinge_split == 0.0
     assert recipe("paper").vote.hinge_split == 0.0
     assert recipe("default").vote.hinge_split == 0.45
     with pytest.raises(CartbenchError, match="vote.hinge_split must be >= 0"):
         CartConfig().with_overrides({"vote.hinge_split": -0.1})
-    old = recipe("default").to_dict()
-    del old["vote"]["hinge_split"]  # a cart.pt saved before the field
-    assert CartConfig.from_dict(old).vote.hinge_split == 0.0
+    assert cart_default_without("vote", "hinge_split").vote.hinge_split == 0.0

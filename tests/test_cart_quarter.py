@@ -290,7 +290,8 @@ def test_the_category_lets_the_classifier_learn_fronts_xyz_cannot_tell_apart():
     assert without["cabinet"] + without["laptop"] <= 10
 
 
-def test_without_vertical_planes_the_classifier_turns_the_footprint_or_the_vote():
+def test_without_vertical_planes_the_classifier_turns_the_footprint_or_the_vote(
+        cart_default_without):
     """``yaw_refine.fallback``: a flat plate has no vertical planes, so the candidates are
     the turns of its footprint's direction (``"footprint"``, the default recipe's) or of
     Seg-Net's own vote (``"vote"``, what a ``cart.pt`` without the field means)."""
@@ -310,14 +311,12 @@ def test_without_vertical_planes_the_classifier_turns_the_footprint_or_the_vote(
         assert yaw == pytest.approx(float(wrap_angle(pick_front(model.quarter, pts, prob,
                                                                 base))))
     assert recipe("default").yaw_refine.fallback == "footprint"
-    old = recipe("default").to_dict()
-    del old["yaw_refine"]["fallback"]
-    assert CartConfig.from_dict(old).yaw_refine.fallback == "vote"
+    assert cart_default_without("yaw_refine", "fallback").yaw_refine.fallback == "vote"
     with pytest.raises(CartbenchError, match="yaw_refine.fallback must be one of"):
         recipe("tiny").with_overrides({"yaw_refine.fallback": "hull"})
 
 
-def test_the_agreeing_turn_direction_feeds_the_front_classifier():
+def test_the_agreeing_turn_direction_feeds_the_front_classifier(cart_default_without):
     """``yaw_refine.base = "agree"`` (the default recipe's since the fifteenth session): the
     candidates the classifier scores are the quarter turns of whichever of the plane and
     footprint directions is nearer Seg-Net's vote; ``"planes"`` (what a ``cart.pt`` without
@@ -347,8 +346,6 @@ def test_the_agreeing_turn_direction_feeds_the_front_classifier():
         assert got == pytest.approx(float(wrap_angle(pick_front(model.quarter, pts, prob,
                                                                 turn))))
     assert recipe("default").yaw_refine.base == "agree"
-    old = recipe("default").to_dict()
-    del old["yaw_refine"]["base"]
-    assert CartConfig.from_dict(old).yaw_refine.base == "planes"
+    assert cart_default_without("yaw_refine", "base").yaw_refine.base == "planes"
     with pytest.raises(CartbenchError, match="yaw_refine.base must be one of"):
         recipe("tiny").with_overrides({"yaw_refine.base": "hull"})

@@ -9,7 +9,7 @@ import torch
 from torch import nn
 
 import baselines.cart.infer as infer
-from baselines.cart.config import CartConfig, ClusterConfig, recipe
+from baselines.cart.config import ClusterConfig, recipe
 from baselines.cart.infer import CartModel, read_views
 from baselines.cart.segnet import SegOutput
 from cartbench.errors import CartbenchError
@@ -86,12 +86,10 @@ def test_segment_and_yaw_reads_the_configured_views(monkeypatch):
     assert calls == [1, 3]
 
 
-def test_views_config():
+def test_views_config(cart_default_without):
     assert recipe("default").cluster.views == 4
     assert recipe("paper").cluster.views == recipe("tiny").cluster.views == 1
-    legacy = recipe("default").to_dict()
-    del legacy["cluster"]["views"]  # a configuration stored before cluster.views existed
-    assert CartConfig.from_dict(legacy).cluster.views == 1
+    assert cart_default_without("cluster", "views").cluster.views == 1
     for bad in (0, 2.5, True):
         with pytest.raises(ValueError, match="cluster.views must be an integer >= 1"):
             ClusterConfig(views=bad)

@@ -294,9 +294,10 @@ class CartConfig:
     art_commands: str = "given"
     art_max_commands: int = 6
     #: How Art-Net's epochs draw the training clouds: ``"none"`` (each once, the paper's and
-    #: what older checkpoints mean) or ``"columns"`` (an option, measured and left off in
-    #: README.md "Measured: clustering at inference": a cloud whose Table-1 column, category
-    #: and joint type, is rare is repeated about ``n_max / n`` times).
+    #: what older checkpoints mean) or ``"columns"`` (an option, measured on three seeds and
+    #: left off in README.md "Measured: column-balanced Art-Net epochs on three seeds": a
+    #: cloud whose Table-1 column, category and joint type, is rare is repeated about
+    #: ``n_max / n`` times).
     art_balance: str = "none"
     #: Seg-Net articulation augmentation: the probability that each movable part of a training
     #: cloud is moved rigidly to a random state (``articulate.py``; 0 = the file's clouds only).

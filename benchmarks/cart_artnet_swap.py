@@ -14,9 +14,10 @@ checked by comparing its first logged losses with the run's ``log.csv``. Usage::
 ``final`` with Art-Net (and the settings in ``cart.pt``) replaced; ``cart.pt``'s training log
 names the run it came from (``artnet_swap``). Art-Net's progress is saved in ``--out``'s
 ``progress`` folder, so an interrupted run resumes where it stopped. Settings that change
-Seg-Net, the front classifier or what Art-Net trains on are refused. Two of these at once on
-a 2-core machine train slower than Art-Net beside Seg-Net, so give a longer wall-clock cap
-(``--override art_train.max_minutes=60``): a stage stopped at its cap is not the planned one.
+Seg-Net, the front classifier, Art-Net's frame or the parts it trains on are refused. Two of
+these at once on a 2-core machine train slower than Art-Net beside Seg-Net, so give a longer
+wall-clock cap (``--override art_train.max_minutes=60``): a stage stopped at its cap is not
+the planned one.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""Column-balanced Art-Net epochs (``art_balance = "columns"``): the pool of rows and the
-batches drawn from it."""
+"""Column-balanced Art-Net epochs (``art_balance = "columns"`` or ``"sqrt"``): the pool of
+rows and the batches drawn from it."""
 
 from __future__ import annotations
 
@@ -33,6 +33,10 @@ def test_balanced_repeats_hand_computed():
     assert balanced_repeats([{"a"}] * 6 + [{"b"}] * 5).tolist() == [1] * 11
     assert balanced_repeats([set(), set()]).tolist() == [1, 1]
     assert balanced_repeats([]).tolist() == []
+    # power 0.5 ("sqrt"): b sqrt(3) = 1.73 -> 2, c sqrt(6) = 2.45 -> 2; sqrt(2) = 1.41 -> 1
+    assert balanced_repeats(rows, 0.5).tolist() == [1] * 5 + [2, 2, 1, 2]
+    assert balanced_repeats([{"a"}] * 6 + [{"b"}] * 3, 0.5).tolist() == [1] * 9
+    assert balanced_repeats([{"a"}] * 9 + [{"b"}], 0.5).tolist() == [1] * 9 + [3]
 
 
 def test_pool_follows_the_files_columns(tiny_split):
@@ -40,6 +44,9 @@ def test_pool_follows_the_files_columns(tiny_split):
     pool = column_balanced_rows(tiny_split["train"])
     want = balanced_repeats([cols[i] for i in range(len(cols))])
     assert np.bincount(pool, minlength=len(cols)).tolist() == want.tolist()
+    half = balanced_repeats([cols[i] for i in range(len(cols))], 0.5)
+    assert np.bincount(column_balanced_rows(tiny_split["train"], 0.5),
+                       minlength=len(cols)).tolist() == half.tolist()
     assert np.all(np.diff(pool) >= 0)
     assert len(set().union(*cols.values())) >= 2  # cabinet and storage columns
 
@@ -77,11 +84,18 @@ def test_balanced_art_net_training_draws_the_pool(tiny_split, monkeypatch):
     plain, _ = train_cart(tiny_split["train"], cfg)
     bal = cfg.with_overrides({"art_balance": "columns"})
     same, _ = train_cart(tiny_split["train"], bal)  # the fixture's own pool: every row once
-    monkeypatch.setattr(cart_train, "column_balanced_rows",
-                        lambda path: np.array([0, 0, 0, 0, 1, 2, 5, 7]))
+    powers = []
+
+    def skewed_pool(path, power):
+        powers.append(power)
+        return np.array([0, 0, 0, 0, 1, 2, 5, 7])
+
+    monkeypatch.setattr(cart_train, "column_balanced_rows", skewed_pool)
     a, _ = train_cart(tiny_split["train"], bal)
     b, _ = train_cart(tiny_split["train"], bal)
     wp, ws, wa, wb = (dict(m.artnet.state_dict()) for m in (plain, same, a, b))
     assert all(np.array_equal(ws[k].numpy(), wp[k].numpy()) for k in wp)
     assert all(np.array_equal(wa[k].numpy(), wb[k].numpy()) for k in wa)
     assert any(not np.array_equal(wa[k].numpy(), wp[k].numpy()) for k in wa)
+    train_cart(tiny_split["train"], cfg.with_overrides({"art_balance": "sqrt"}))
+    assert powers == [1.0, 1.0, 0.5]

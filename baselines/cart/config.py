@@ -20,7 +20,7 @@ MOTION_VOTES = ("mean", "median")
 #: How the two training stages are scheduled (see :class:`CartConfig`).
 STAGE_SCHEDULES = ("sequential", "concurrent")
 #: How Art-Net's training epochs draw the clouds (see :class:`CartConfig`).
-ART_BALANCES = ("none", "columns")
+ART_BALANCES = ("none", "columns", "sqrt")
 #: How Seg-Net's state and offset terms weigh the movable points (see :class:`CartConfig`).
 SEG_POINT_WEIGHTS = ("point", "part")
 #: What a stored configuration that predates ``artnet.axis_loss`` was trained with.
@@ -297,7 +297,8 @@ class CartConfig:
     #: what older checkpoints mean) or ``"columns"`` (an option, measured on three seeds and
     #: left off in README.md "Measured: column-balanced Art-Net epochs on three seeds": a
     #: cloud whose Table-1 column, category and joint type, is rare is repeated about
-    #: ``n_max / n`` times).
+    #: ``n_max / n`` times), or ``"sqrt"`` (an option, measured and left off in the same
+    #: section: about ``sqrt(n_max / n)`` times).
     art_balance: str = "none"
     #: Seg-Net articulation augmentation: the probability that each movable part of a training
     #: cloud is moved rigidly to a random state (``articulate.py``; 0 = the file's clouds only).

@@ -114,10 +114,11 @@ class BatchStream:
         return self.collate_fn([self.ds[i] for i in idx])
 
 
-def balanced_repeats(row_columns: list[set[str]]) -> np.ndarray:
-    """How often each row is drawn in one balanced epoch: ``max(1, round(n_max / n))``, where
-    ``n`` is the number of rows holding the row's column (its rarest one if it holds several)
-    and ``n_max`` the count of the most common column; 1 for a row with no column."""
+def balanced_repeats(row_columns: list[set[str]], power: float = 1.0) -> np.ndarray:
+    """How often each row is drawn in one balanced epoch: ``max(1, round((n_max / n) **
+    power))``, where ``n`` is the number of rows holding the row's column (its rarest one if
+    it holds several) and ``n_max`` the count of the most common column; 1 for a row with no
+    column. ``power`` 1 is ``art_balance = "columns"``, 0.5 is ``"sqrt"``."""
     count: dict[str, int] = {}
     for cols in row_columns:
         for c in cols:
@@ -125,14 +126,14 @@ def balanced_repeats(row_columns: list[set[str]]) -> np.ndarray:
     if not count:
         return np.ones(len(row_columns), np.int64)
     n_max = max(count.values())
-    return np.array([max((max(1, round(n_max / count[c])) for c in cols), default=1)
-                     for cols in row_columns], np.int64)
+    return np.array([max((max(1, round((n_max / count[c]) ** power)) for c in cols),
+                         default=1) for cols in row_columns], np.int64)
 
 
-def column_balanced_rows(path: str | os.PathLike) -> np.ndarray:
+def column_balanced_rows(path: str | os.PathLike, power: float = 1.0) -> np.ndarray:
     """The rows of a labelled split file for one balanced Art-Net epoch, ascending, each
-    repeated as :func:`balanced_repeats` says for its Table-1 columns (category and
-    commanded joint type)."""
+    repeated as :func:`balanced_repeats` (with ``power``) says for its Table-1 columns
+    (category and commanded joint type)."""
     with open_split(path) as f:
         if not f.has_labels:
             raise CartbenchError(f"{path}: expected a labelled training file (art_balance "
@@ -142,7 +143,7 @@ def column_balanced_rows(path: str | os.PathLike) -> np.ndarray:
     row_columns: list[set[str]] = [set() for _ in range(len(category))]
     for r, j in zip(cmd["sample_row"], cmd["joint_type"], strict=True):
         row_columns[int(r)].add(f"{category[int(r)]}/{int(j)}")
-    return np.repeat(np.arange(len(category)), balanced_repeats(row_columns))
+    return np.repeat(np.arange(len(category)), balanced_repeats(row_columns, power))
 
 
 class FrontClouds:
@@ -427,8 +428,9 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
                  progress: StageProgress | None = None) -> StageLog:
     """Art-Net on ``ds`` (a :class:`AllPartCommands` for ``cfg.art_commands == "all_parts"``),
     each command's part from the frozen Seg-Net's cluster ``labels`` (None: the ground-truth
-    parts); with ``cfg.art_balance == "columns"``, rare Table-1 columns drawn more often
-    (:func:`column_balanced_rows`); with ``progress``, resumable (:func:`_stage_loop`)."""
+    parts); with ``cfg.art_balance`` ``"columns"`` or ``"sqrt"``, rare Table-1 columns drawn
+    more often (:func:`column_balanced_rows`); with ``progress``, resumable
+    (:func:`_stage_loop`)."""
     rng = np.random.default_rng([cfg.seed, 2])
     torch.manual_seed(cfg.seed + 1)  # the same run in this process or in a concurrent one
 
@@ -445,7 +447,8 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
                         b["command_axis"], b["command_pivot"], b["command_motion"],
                         cfg.artnet.axis_loss)
 
-    pool = column_balanced_rows(ds.path) if cfg.art_balance == "columns" else None
+    power = {"columns": 1.0, "sqrt": 0.5}.get(cfg.art_balance)
+    pool = None if power is None else column_balanced_rows(ds.path, power)
     return _stage_loop("artnet", cfg.art_train, artnet, ds, cfg.seed + 1, rng, step, on_step,
                        progress, pool=pool)
 

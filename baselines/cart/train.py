@@ -137,7 +137,7 @@ def column_balanced_rows(path: str | os.PathLike, power: float = 1.0) -> np.ndar
     with open_split(path) as f:
         if not f.has_labels:
             raise CartbenchError(f"{path}: expected a labelled training file (art_balance "
-                                 f"'columns' reads the commands' joint types)")
+                                 f"'columns' or 'sqrt' reads the commands' joint types)")
         category = f.table("samples")["category"]
         cmd = f.table("commands")
     row_columns: list[set[str]] = [set() for _ in range(len(category))]

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import torch
 
-from baselines.cart.checkpoint import FILENAME, load_cart
+from baselines.cart.checkpoint import FILENAME, load_cart, save_cart
 from baselines.cart.infer import CartModel
 from baselines.cart.progress import StageProgress
 from baselines.cart.train import art_dataset, train_artnet
@@ -124,16 +124,15 @@ def main() -> None:
     progress = StageProgress.in_folder(out / "progress", "artnet", cfg.to_dict(), 200)
     log = train_artnet(fresh.artnet, art_dataset(args.data, cfg), None, cfg, "cpu", on_step,
                        progress).to_dict()
-    blob = torch.load(weights, map_location="cpu", weights_only=True)
-    blob["config"] = cfg.to_dict()
-    blob["artnet"] = fresh.artnet.state_dict()
-    blob["train_log"] = dict(blob.get("train_log", {})) | {
-        "artnet": log, "artnet_swap": {"run": str(run), "overrides": overrides}}
+    model.cfg, model.artnet = cfg, fresh.artnet  # the run's Seg-Net and front classifier
     final = out / "final"
     tmp = out / "final.partial"
     shutil.rmtree(tmp, ignore_errors=True)
     shutil.copytree(run / "final", tmp)
-    torch.save(blob, tmp / "state" / FILENAME)
+    save_cart(tmp / "state" / FILENAME, model, train_fingerprint=meta["train_fingerprint"],
+              num_points=meta["num_points"],
+              train_log=dict(meta.get("train_log", {})) | {
+                  "artnet": log, "artnet_swap": {"run": str(run), "overrides": overrides}})
     ckpt_meta = json.loads((tmp / "meta.json").read_text())
     ckpt_meta["artnet_swap"] = {"run": str(run), "overrides": overrides}
     # predict passes the checkpoint's overrides back, and they must agree with cart.pt's config

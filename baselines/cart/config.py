@@ -19,8 +19,11 @@ AXIS_VOTES = ("mean", "principal")
 MOTION_VOTES = ("mean", "median")
 #: How the two training stages are scheduled (see :class:`CartConfig`).
 STAGE_SCHEDULES = ("sequential", "concurrent")
+#: The balanced ways Art-Net's training epochs can draw the clouds, each with the power of
+#: ``n_max / n`` that sets a rare column's repeats (``train.balanced_repeats``).
+ART_BALANCE_POWERS = {"columns": 1.0, "sqrt": 0.5}
 #: How Art-Net's training epochs draw the clouds (see :class:`CartConfig`).
-ART_BALANCES = ("none", "columns", "sqrt")
+ART_BALANCES = ("none", *ART_BALANCE_POWERS)
 #: How Seg-Net's state and offset terms weigh the movable points (see :class:`CartConfig`).
 SEG_POINT_WEIGHTS = ("point", "part")
 #: What a stored configuration that predates ``artnet.axis_loss`` was trained with.
@@ -513,7 +516,8 @@ def recipe(name: str) -> CartConfig:
     return RECIPES[name]()
 
 
-__all__ = ["ART_BALANCES", "AXIS_LOSSES", "AXIS_VOTES", "TTSA_METHODS", "YAW_BASES",
+__all__ = ["ART_BALANCE_POWERS", "ART_BALANCES", "AXIS_LOSSES", "AXIS_VOTES", "TTSA_METHODS",
+           "YAW_BASES",
            "YAW_REFINES",
            "ArtNetConfig",
            "CartConfig", "ClusterConfig", "LEGACY_AXIS_LOSS", "LEGACY_TTSA_METHOD",

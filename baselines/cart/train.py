@@ -30,7 +30,7 @@ from baselines.cart.articulate import ArticulatedClouds, SeededReads
 from baselines.cart.artnet import ArtNet
 from baselines.cart.clustering import cluster_parts
 from baselines.cart.concurrent import StepHook, train_stages_concurrently
-from baselines.cart.config import CartConfig, StageConfig
+from baselines.cart.config import ART_BALANCE_POWERS, CartConfig, StageConfig
 from baselines.cart.geometry import rotate_z
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
@@ -447,7 +447,7 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
                         b["command_axis"], b["command_pivot"], b["command_motion"],
                         cfg.artnet.axis_loss)
 
-    power = {"columns": 1.0, "sqrt": 0.5}.get(cfg.art_balance)
+    power = ART_BALANCE_POWERS.get(cfg.art_balance)
     pool = None if power is None else column_balanced_rows(ds.path, power)
     return _stage_loop("artnet", cfg.art_train, artnet, ds, cfg.seed + 1, rng, step, on_step,
                        progress, pool=pool)

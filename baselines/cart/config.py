@@ -7,6 +7,7 @@ All lengths are in D (the rest bounding-box diagonal), angles in radians. A reci
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields, replace
 
 from cartbench.errors import CartbenchError
@@ -303,6 +304,15 @@ class CartConfig:
     #: ``n_max / n`` times), or ``"sqrt"`` (an option, measured and left off in the same
     #: section: about ``sqrt(n_max / n)`` times).
     art_balance: str = "none"
+    #: The power ``p`` of Art-Net's joint-type term weights: each command's type
+    #: cross-entropy is weighted ``(n_max / n) ** p``, with ``n`` the training file's commands
+    #: in its Table-1 column and ``n_max`` those of the most common column
+    #: (``train.column_type_weights``). 0 (the paper's and what older checkpoints mean): every
+    #: command weighs the same. Unlike ``art_balance`` it draws the clouds as they are, so
+    #: the other terms see the common columns as often as without it. Measured with p = 1
+    #: on three seeds and left off: README.md "Measured: Art-Net's joint-type term weighted
+    #: by column".
+    art_type_balance: float = 0.0
     #: Seg-Net articulation augmentation: the probability that each movable part of a training
     #: cloud is moved rigidly to a random state (``articulate.py``; 0 = the file's clouds only).
     seg_articulation_prob: float = 0.0
@@ -338,6 +348,9 @@ class CartConfig:
         if self.art_balance not in ART_BALANCES:
             raise ValueError(f"art_balance must be one of {', '.join(ART_BALANCES)}, got "
                              f"{self.art_balance!r}")
+        if not math.isfinite(self.art_type_balance) or self.art_type_balance < 0:
+            raise ValueError(f"art_type_balance must be a finite power >= 0, got "
+                             f"{self.art_type_balance!r}")
         if int(self.art_max_commands) < 1:
             raise ValueError(f"art_max_commands must be >= 1, got {self.art_max_commands!r}")
         if self.stage_schedule not in STAGE_SCHEDULES:

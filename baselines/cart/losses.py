@@ -92,13 +92,15 @@ def upward_targets(axis: torch.Tensor, motion: torch.Tensor, revolute: torch.Ten
 
 def art_loss(out: ArtOutput, points: torch.Tensor, part_mask: torch.Tensor,
              command_mask: torch.Tensor, joint_type: torch.Tensor, axis: torch.Tensor,
-             pivot: torch.Tensor, motion: torch.Tensor, axis_loss: str = "signed"
-             ) -> dict[str, torch.Tensor]:
+             pivot: torch.Tensor, motion: torch.Tensor, axis_loss: str = "signed",
+             type_weight: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """Eq. (5) over the points of each commanded part.
 
     ``points`` (B, N, 3); ``part_mask`` (B, C, N) the part's points; ``command_mask`` (B, C);
     labels per command: ``joint_type`` (B, C) 0 revolute / 1 prismatic, ``axis`` (B, C, 3),
-    ``pivot`` (B, C, 3) (NaN for prismatic), ``motion`` (B, C).
+    ``pivot`` (B, C, 3) (NaN for prismatic), ``motion`` (B, C). ``type_weight`` (B, C), if
+    given, multiplies each command's joint-type term (``art_type_balance``); the term stays
+    a mean over the commands, so weights of 1 change nothing.
 
     ``axis_loss`` ``"signed"``: Eq. (5) as written, ``arccos(u_hat . u)`` and motion target
     ``phi``. ``"sign_agnostic"``: ``arccos(|u_hat . u|)`` and motion target ``s * phi`` with
@@ -117,9 +119,13 @@ def art_loss(out: ArtOutput, points: torch.Tensor, part_mask: torch.Tensor,
     w = (part_mask & command_mask.unsqueeze(-1)).to(points.dtype)  # (B, C, N)
     per_cmd = w.sum(-1).clamp(min=1)
 
-    def avg(v: torch.Tensor, sel: torch.Tensor) -> torch.Tensor:
-        """Mean over each selected command's points, then over selected commands."""
+    def avg(v: torch.Tensor, sel: torch.Tensor, cmd_weight: torch.Tensor | None = None
+            ) -> torch.Tensor:
+        """Mean over each selected command's points, then over selected commands (each
+        command's mean times ``cmd_weight``, if given)."""
         per = (v * w).sum(-1) / per_cmd
+        if cmd_weight is not None:
+            per = per * cmd_weight
         sel = sel & command_mask
         return (per * sel).sum() / sel.sum().clamp(min=1)
 
@@ -128,7 +134,7 @@ def art_loss(out: ArtOutput, points: torch.Tensor, part_mask: torch.Tensor,
     all_cmd = torch.ones_like(is_pri)
     l_type = avg(F.binary_cross_entropy_with_logits(
         out.type_logit, is_pri.unsqueeze(-1).expand_as(out.type_logit).to(points.dtype),
-        reduction="none"), all_cmd)
+        reduction="none"), all_cmd, type_weight)
     u = axis.unsqueeze(2)  # (B, C, 1, 3)
     cos_pri = (out.prismatic_axis * u).sum(-1)
     cos_rev = (out.revolute_axis * u).sum(-1)

@@ -130,20 +130,57 @@ def balanced_repeats(row_columns: list[set[str]], power: float = 1.0) -> np.ndar
                          default=1) for cols in row_columns], np.int64)
 
 
+def command_columns(path: str | os.PathLike, setting: str) -> tuple[int, list[tuple[int, str]]]:
+    """A labelled split file's row count and each command's (row, Table-1 column), the
+    column as ``"category/joint_type"`` (0 revolute, 1 prismatic); ``setting`` names what
+    reads them in the error for a file without labels."""
+    with open_split(path) as f:
+        if not f.has_labels:
+            raise CartbenchError(f"{path}: expected a labelled training file ({setting} "
+                                 f"reads the commands' joint types)")
+        category = f.table("samples")["category"]
+        cmd = f.table("commands")
+    return len(category), [(int(r), f"{category[int(r)]}/{int(j)}")
+                           for r, j in zip(cmd["sample_row"], cmd["joint_type"], strict=True)]
+
+
 def column_balanced_rows(path: str | os.PathLike, power: float = 1.0) -> np.ndarray:
     """The rows of a labelled split file for one balanced Art-Net epoch, ascending, each
     repeated as :func:`balanced_repeats` (with ``power``) says for its Table-1 columns
     (category and commanded joint type)."""
-    with open_split(path) as f:
-        if not f.has_labels:
-            raise CartbenchError(f"{path}: expected a labelled training file (art_balance "
-                                 f"'columns' or 'sqrt' reads the commands' joint types)")
-        category = f.table("samples")["category"]
-        cmd = f.table("commands")
-    row_columns: list[set[str]] = [set() for _ in range(len(category))]
-    for r, j in zip(cmd["sample_row"], cmd["joint_type"], strict=True):
-        row_columns[int(r)].add(f"{category[int(r)]}/{int(j)}")
-    return np.repeat(np.arange(len(category)), balanced_repeats(row_columns, power))
+    n_rows, columns = command_columns(path, "art_balance 'columns' or 'sqrt'")
+    row_columns: list[set[str]] = [set() for _ in range(n_rows)]
+    for r, col in columns:
+        row_columns[r].add(col)
+    return np.repeat(np.arange(n_rows), balanced_repeats(row_columns, power))
+
+
+def column_type_weights(path: str | os.PathLike, power: float) -> dict[str, float]:
+    """Art-Net's joint-type term weight per Table-1 column (``"category/joint_type"``) of a
+    labelled split file's commands: :func:`count_weights` of the columns' command counts
+    (``art_type_balance``). A column the file lacks is absent (weight 1 where it is read)."""
+    count: dict[str, int] = {}
+    for _, col in command_columns(path, "art_type_balance")[1]:
+        count[col] = count.get(col, 0) + 1
+    return count_weights(count, power)
+
+
+def count_weights(count: dict[str, int], power: float) -> dict[str, float]:
+    """``(n_max / n) ** power`` for each key's count ``n`` (``n_max`` the largest)."""
+    n_max = max(count.values(), default=0)
+    return {key: float((n_max / n) ** power) for key, n in count.items()}
+
+
+def command_type_weights(batch: dict, weights: dict[str, float]) -> torch.Tensor:
+    """(B, C) float: each command's joint-type term weight, from its sample's category and
+    its joint type (``weights`` as :func:`column_type_weights` gives; 1 for a column it
+    lacks and for padding)."""
+    jt = batch["command_joint_type"].numpy()
+    out = np.ones(jt.shape, np.float32)
+    for i, cat in enumerate(batch["category"]):
+        for k in np.flatnonzero(batch["command_mask"][i].numpy()):
+            out[i, k] = weights.get(f"{cat}/{int(jt[i, k])}", 1.0)
+    return torch.from_numpy(out)
 
 
 class FrontClouds:
@@ -429,13 +466,18 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
     """Art-Net on ``ds`` (a :class:`AllPartCommands` for ``cfg.art_commands == "all_parts"``),
     each command's part from the frozen Seg-Net's cluster ``labels`` (None: the ground-truth
     parts); with ``cfg.art_balance`` ``"columns"`` or ``"sqrt"``, rare Table-1 columns drawn
-    more often (:func:`column_balanced_rows`); with ``progress``, resumable
-    (:func:`_stage_loop`)."""
+    more often (:func:`column_balanced_rows`); with ``cfg.art_type_balance`` > 0, rare
+    columns' joint-type terms weighted more (:func:`column_type_weights`); with
+    ``progress``, resumable (:func:`_stage_loop`)."""
     rng = np.random.default_rng([cfg.seed, 2])
     torch.manual_seed(cfg.seed + 1)  # the same run in this process or in a concurrent one
+    type_weights = (column_type_weights(ds.path, cfg.art_type_balance)
+                    if cfg.art_type_balance > 0 else None)
 
     def step(batch: dict) -> dict[str, torch.Tensor]:
         part = command_part_masks(batch, labels).to(device)
+        type_weight = (None if type_weights is None
+                       else command_type_weights(batch, type_weights).to(device))
         if cfg.canonical_yaw:
             b = _to(canonicalise(batch, rng, cfg.canonical_jitter_deg), device)
         else:
@@ -445,7 +487,7 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
                      where=part & b["command_mask"].unsqueeze(-1))
         return art_loss(out, b["points"], part, b["command_mask"], b["command_joint_type"],
                         b["command_axis"], b["command_pivot"], b["command_motion"],
-                        cfg.artnet.axis_loss)
+                        cfg.artnet.axis_loss, type_weight=type_weight)
 
     power = ART_BALANCE_POWERS.get(cfg.art_balance)
     pool = None if power is None else column_balanced_rows(ds.path, power)

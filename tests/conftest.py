@@ -47,6 +47,19 @@ def cart_default_without():
     return build
 
 
+@pytest.fixture
+def same_artnet():
+    """Whether two trained Cart models' Art-Nets have bit-identical weights."""
+    import numpy as np
+
+    def same(a, b) -> bool:
+        wa, wb = a.artnet.state_dict(), b.artnet.state_dict()
+        return wa.keys() == wb.keys() and all(np.array_equal(wa[k].numpy(), wb[k].numpy())
+                                              for k in wa)
+
+    return same
+
+
 @pytest.fixture(autouse=True)
 def _one_torch_thread():
     """Keep torch at one thread in every test, even if OMP_NUM_THREADS was set otherwise or a

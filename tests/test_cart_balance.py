@@ -77,7 +77,7 @@ def test_art_balance_is_checked_and_defaults_to_none():
         recipe("tiny").with_overrides({"art_balance": "rows"})
 
 
-def test_balanced_art_net_training_draws_the_pool(tiny_split, monkeypatch):
+def test_balanced_art_net_training_draws_the_pool(tiny_split, monkeypatch, same_artnet):
     # The fixture's columns are equally common (its pool is every row once), so a skewed pool
     # stands in for a file with a rare column.
     cfg = recipe("tiny").with_overrides({"art_train.steps": 6, "seg_train.steps": 2})
@@ -93,9 +93,8 @@ def test_balanced_art_net_training_draws_the_pool(tiny_split, monkeypatch):
     monkeypatch.setattr(cart_train, "column_balanced_rows", skewed_pool)
     a, _ = train_cart(tiny_split["train"], bal)
     b, _ = train_cart(tiny_split["train"], bal)
-    wp, ws, wa, wb = (dict(m.artnet.state_dict()) for m in (plain, same, a, b))
-    assert all(np.array_equal(ws[k].numpy(), wp[k].numpy()) for k in wp)
-    assert all(np.array_equal(wa[k].numpy(), wb[k].numpy()) for k in wa)
-    assert any(not np.array_equal(wa[k].numpy(), wp[k].numpy()) for k in wa)
+    assert same_artnet(same, plain)
+    assert same_artnet(a, b)
+    assert not same_artnet(a, plain)
     train_cart(tiny_split["train"], cfg.with_overrides({"art_balance": "sqrt"}))
     assert powers == [1.0, 1.0, 0.5]

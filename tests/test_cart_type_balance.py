@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 import torch
 
@@ -121,7 +120,7 @@ def test_art_type_balance_is_checked_and_defaults_to_off():
             recipe("tiny").with_overrides({"art_type_balance": bad})
 
 
-def test_type_balanced_training_reads_the_weights(tiny_split, monkeypatch):
+def test_type_balanced_training_reads_the_weights(tiny_split, monkeypatch, same_artnet):
     cfg = recipe("tiny").with_overrides({"art_train.steps": 6, "seg_train.steps": 2})
     plain, _ = train_cart(tiny_split["train"], cfg)
     bal = cfg.with_overrides({"art_type_balance": 1.0})
@@ -138,8 +137,7 @@ def test_type_balanced_training_reads_the_weights(tiny_split, monkeypatch):
                         lambda path, power: weights_of(path, power, 4.0))
     a, _ = train_cart(tiny_split["train"], bal)
     b, _ = train_cart(tiny_split["train"], bal)
-    wp, ws, wa, wb = (dict(m.artnet.state_dict()) for m in (plain, same, a, b))
-    assert all(np.array_equal(ws[k].numpy(), wp[k].numpy()) for k in wp)
-    assert all(np.array_equal(wa[k].numpy(), wb[k].numpy()) for k in wa)
-    assert any(not np.array_equal(wa[k].numpy(), wp[k].numpy()) for k in wa)
+    assert same_artnet(same, plain)
+    assert same_artnet(a, b)
+    assert not same_artnet(a, plain)
     assert calls == [1.0, 1.0, 1.0]

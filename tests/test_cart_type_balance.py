@@ -115,7 +115,7 @@ def test_art_type_balance_is_checked_and_defaults_to_off():
     legacy = recipe("tiny").to_dict()
     del legacy["art_type_balance"]  # a configuration stored before the setting existed
     assert CartConfig.from_dict(legacy).art_type_balance == 0.0
-    for bad in (-0.5, math.nan, math.inf):
+    for bad in (-0.5, math.nan, math.inf, "1", True):
         with pytest.raises(CartbenchError, match="art_type_balance must be a finite power"):
             recipe("tiny").with_overrides({"art_type_balance": bad})
 

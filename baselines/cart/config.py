@@ -348,7 +348,9 @@ class CartConfig:
         if self.art_balance not in ART_BALANCES:
             raise ValueError(f"art_balance must be one of {', '.join(ART_BALANCES)}, got "
                              f"{self.art_balance!r}")
-        if not math.isfinite(self.art_type_balance) or self.art_type_balance < 0:
+        if (isinstance(self.art_type_balance, bool)
+                or not isinstance(self.art_type_balance, (int, float))
+                or not math.isfinite(self.art_type_balance) or self.art_type_balance < 0):
             raise ValueError(f"art_type_balance must be a finite power >= 0, got "
                              f"{self.art_type_balance!r}")
         if int(self.art_max_commands) < 1:

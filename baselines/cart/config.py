@@ -310,8 +310,8 @@ class CartConfig:
     #: (``train.column_type_weights``). 0 (the paper's and what older checkpoints mean): every
     #: command weighs the same. Unlike ``art_balance`` it draws the clouds as they are, so
     #: the other terms see the common columns as often as without it. Measured with p = 1
-    #: on three seeds and left off: README.md "Measured: Art-Net's joint-type term weighted
-    #: by column".
+    #: on three seeds and p = 0.5 on two, and left off: README.md "Measured: Art-Net's
+    #: joint-type term weighted by column".
     art_type_balance: float = 0.0
     #: Seg-Net articulation augmentation: the probability that each movable part of a training
     #: cloud is moved rigidly to a random state (``articulate.py``; 0 = the file's clouds only).

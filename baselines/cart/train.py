@@ -123,11 +123,9 @@ def balanced_repeats(row_columns: list[set[str]], power: float = 1.0) -> np.ndar
     for cols in row_columns:
         for c in cols:
             count[c] = count.get(c, 0) + 1
-    if not count:
-        return np.ones(len(row_columns), np.int64)
-    n_max = max(count.values())
-    return np.array([max((max(1, round((n_max / count[c]) ** power)) for c in cols),
-                         default=1) for cols in row_columns], np.int64)
+    weight = count_weights(count, power)
+    return np.array([max((max(1, round(weight[c])) for c in cols), default=1)
+                     for cols in row_columns], np.int64)
 
 
 def command_columns(path: str | os.PathLike, setting: str) -> tuple[int, list[tuple[int, str]]]:

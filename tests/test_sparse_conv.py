@@ -11,6 +11,8 @@ from baselines.common.sparse_unet import (
     SparseInverseConv3d,
     SparseUNet,
     SubMConv3d,
+    gather_conv,
+    per_offset_conv,
     voxelize,
 )
 
@@ -115,3 +117,73 @@ def test_unet_shapes_and_gradients():
     assert y.shape == (len(coords), 8)
     y.square().mean().backward()
     assert x.grad is not None and torch.isfinite(x.grad).all() and x.grad.abs().sum() > 0
+
+
+def _dense_sites(seed: int, count: int) -> torch.Tensor:
+    # Many sites in a small grid, so that most outputs sum over many offsets and a change in
+    # the order of the sums would show in float32.
+    return _random_sites(seed, batch=2, count=count)
+
+
+def test_gather_conv_equals_the_per_offset_graph_bit_for_bit():
+    torch.manual_seed(0)
+    coords = _dense_sites(4, 400)
+    h = SparseHierarchy.build(coords, 2)
+    level = h.levels[0]
+    subm_pairs = level.subm_map(3)
+    rows = [torch.nonzero(h.child_offset[0] == o).squeeze(1) for o in range(8)]
+    down_pairs = [(o, r, h.parent[0][r]) for o, r in enumerate(rows)]
+    for pairs, k, num_out in ((subm_pairs, 27, len(level)), (down_pairs, 8, len(h.levels[1]))):
+        x = torch.randn(len(level), 6, requires_grad=True)
+        w = torch.randn(k, 6, 5, requires_grad=True)
+        ref = per_offset_conv(x, w, pairs, num_out)
+        g = torch.randn_like(ref)
+        ref.backward(g)
+        ref_x, ref_w = x.grad.clone(), w.grad.clone()
+        x.grad, w.grad = None, None
+        new = gather_conv(x, w, pairs, num_out)
+        new.backward(g)
+        assert torch.equal(new, ref)
+        assert torch.equal(x.grad, ref_x)
+        assert torch.equal(w.grad, ref_w)
+
+
+def test_gather_conv_gradient_for_one_input_only():
+    # TTSA differentiates Seg-Net in its input with frozen weights; the other way round too.
+    torch.manual_seed(0)
+    coords = _dense_sites(5, 300)
+    pairs = SparseHierarchy.build(coords, 1).levels[0].subm_map(3)
+    x = torch.randn(len(coords), 4, requires_grad=True)
+    w = torch.randn(27, 4, 3)
+    gather_conv(x, w, pairs, len(coords)).square().sum().backward()
+    ref = x.grad.clone()
+    x.grad = None
+    per_offset_conv(x, w, pairs, len(coords)).square().sum().backward()
+    assert torch.equal(x.grad, ref)
+    w.requires_grad_(True)
+    xd = x.detach()
+    gather_conv(xd, w, pairs, len(coords)).sum().backward()
+    ref_w, w.grad = w.grad.clone(), None
+    per_offset_conv(xd, w, pairs, len(coords)).sum().backward()
+    assert torch.equal(w.grad, ref_w)
+
+
+def test_kernel_maps_from_the_index_grid_equal_those_from_the_key_table():
+    far = torch.tensor([[0, 5000, -3000, 7], [0, 5001, -3000, 7], [1, -9000, 9000, 0]])
+    for coords in (_dense_sites(6, 200), _random_sites(7, batch=3, count=40), far):
+        grid = SparseHierarchy.build(coords, 1).levels[0]
+        table = SparseHierarchy.build(coords, 1).levels[0]
+        # The far sites' box is too large for a grid; the others' is not.
+        assert (grid._grid_lookup(1, 1 << 24) is None) == (coords is far)
+        assert table._grid_lookup(1, 0) is None
+        for kernel in (3, 5):
+            a = grid.subm_map(kernel)
+            b = table.subm_map(kernel, grid_cells=0)
+            assert len(a) == len(b) == kernel**3
+            for (oa, sa, da), (ob, sb, db) in zip(a, b, strict=True):
+                assert oa == ob and torch.equal(sa, sb) and torch.equal(da, db)
+    # Sites 0 and 1 are one step apart along i: at offset (+1, 0, 0), index 22, site 0 reads
+    # site 1.
+    pairs = SparseHierarchy.build(far, 1).levels[0].subm_map(3)
+    assert pairs[13][1].tolist() == [0, 1, 2]  # the centre offset: every site itself
+    assert pairs[13 + 9][1].tolist() == [1] and pairs[13 + 9][2].tolist() == [0]

@@ -2,12 +2,21 @@
 
 A sparse tensor here is a set of active voxels ``coords`` (M, 4) int64 rows ``(batch, i, j, k)``
 with features ``feats`` (M, C). Convolutions are gather-matmul-scatter: for each kernel offset the
-pairs (input site, output site) are looked up once through a sorted 1-D key table
-(``sort`` + ``searchsorted``), then
+pairs (input site, output site) are looked up once, through a dense index grid over the sites'
+bounding box (or, where that box would exceed ``_GRID_CELLS`` cells, a sorted 1-D key table,
+``sort`` + ``searchsorted``; both give the same pairs), then
 ``out.index_add_(0, out_idx, feats.index_select(0, in_idx) @ W)``.
 It is exact (matches dense ``conv3d`` on the active sites) and thread-count independent, unlike
 spconv 2.3.8's CPU kernels (project note on CPU feasibility, Sec. 4: spconv races with >1 thread
-and needs a ``get_current_stream`` shim for backward; this path is about 1.7x slower but exact).
+and needs a ``get_current_stream`` shim for backward; that note timed a pure-torch path at about
+1.7x single-thread spconv's time; this module's layers take about half that path's time,
+``benchmarks/bench_sparse_conv.py``, and spconv was not timed again).
+
+The submanifold and down convolutions run through :class:`_GatherConv`, one autograd node per
+layer that accumulates in place. It does the arithmetic of the per-offset graph
+``out = out.index_add(0, dst, feats.index_select(0, src) @ W[o])`` in the same order, so its
+outputs and gradients equal that graph's bit for bit, without the graph's full-size copy of
+``out`` per offset in the forward pass and zero-filled gradient per offset in the backward pass.
 
 Three layers, the ones a submanifold U-Net (Graham et al., SparseConvNet) needs:
 
@@ -30,10 +39,14 @@ from dataclasses import dataclass, field
 
 import torch
 from torch import nn
+from torch.autograd.function import once_differentiable
 
 #: Voxel indices are shifted by this and must stay in [0, 2 * _SHIFT) per axis after shifting.
 _SHIFT = 1 << 14
 _RANGE = 1 << 15
+#: Largest dense index grid (int64 cells, 8 bytes each) built for a level's kernel maps; a level
+#: whose padded bounding box (times its batch count) is larger uses the sorted key table.
+_GRID_CELLS = 1 << 24
 
 
 def _keys(coords: torch.Tensor) -> torch.Tensor:
@@ -70,18 +83,44 @@ class SparseLevel:
         hit = self.sorted_keys[pos] == q
         return torch.where(hit, self.order[pos], torch.full_like(q, -1))
 
-    def subm_map(self, kernel: int) -> list[tuple[int, torch.Tensor, torch.Tensor]]:
-        """For each offset index ``o`` of a ``kernel``^3 window: (o, input rows, output rows)."""
+    def subm_map(self, kernel: int, grid_cells: int | None = None
+                 ) -> list[tuple[int, torch.Tensor, torch.Tensor]]:
+        """For each offset index ``o`` of a ``kernel``^3 window: (o, input rows, output rows),
+        output rows ascending. ``grid_cells`` caps the dense index grid (``_GRID_CELLS`` when
+        None; 0 always uses the sorted key table)."""
         if kernel not in self._subm_maps:
             r = kernel // 2
+            shifted = self._grid_lookup(r, _GRID_CELLS if grid_cells is None else grid_cells)
             pairs = []
             for o, (di, dj, dk) in enumerate(itertools.product(range(-r, r + 1), repeat=3)):
-                off = self.coords.new_tensor([0, di, dj, dk])
-                src = self.lookup(self.coords + off)
+                if shifted is not None:
+                    src = shifted(di, dj, dk)
+                else:
+                    src = self.lookup(self.coords + self.coords.new_tensor([0, di, dj, dk]))
                 out_rows = torch.nonzero(src >= 0).squeeze(1)
                 pairs.append((o, src[out_rows], out_rows))
             self._subm_maps[kernel] = pairs
         return self._subm_maps[kernel]
+
+    def _grid_lookup(self, r: int, max_cells: int):
+        """A function ``(di, dj, dk) -> rows`` giving, for each site, the row of the site at that
+        offset (|offset| <= ``r`` per axis), or -1 where none is active; read from a dense grid
+        over the sites' bounding box padded by ``r``. None where that grid would exceed
+        ``max_cells`` cells (or the level is empty)."""
+        if len(self) == 0:
+            return None
+        lo = self.coords.min(0).values - self.coords.new_tensor([0, r, r, r])
+        span = self.coords.max(0).values + self.coords.new_tensor([1, r + 1, r + 1, r + 1]) - lo
+        if int(span.prod()) > max_cells:
+            return None
+        strides = [int(span[1] * span[2] * span[3]), int(span[2] * span[3]), int(span[3]), 1]
+        flat = (self.coords - lo) @ self.coords.new_tensor(strides)
+        grid = torch.full((int(span.prod()),), -1, dtype=torch.long, device=self.coords.device)
+        grid[flat] = torch.arange(len(self), device=self.coords.device)
+
+        def shifted(di: int, dj: int, dk: int) -> torch.Tensor:
+            return grid.index_select(0, flat + (di * strides[1] + dj * strides[2] + dk))
+        return shifted
 
 
 @dataclass
@@ -117,6 +156,66 @@ class SparseHierarchy:
         return cls(levels, parents, offsets)
 
 
+class _GatherConv(torch.autograd.Function):
+    """``out[dst] += feats[src] @ weight[o]`` over each ``(o, src, dst)`` of ``pairs``, in
+    order, into zeros (``num_out``, C_out); each ``dst`` lists a row at most once.
+
+    The backward pass gathers the output gradient per offset and scatters in place, visiting
+    the offsets in reverse, the order in which autograd accumulates the per-offset graph's
+    gradients, so on CPU every result is :func:`per_offset_conv`'s bit for bit
+    (``tests/test_sparse_conv.py``; CUDA's ``index_add_`` sums in no fixed order either way).
+    Not twice differentiable (nothing here needs it: TTSA takes first gradients only).
+    """
+
+    @staticmethod
+    def forward(ctx, feats: torch.Tensor, weight: torch.Tensor,
+                pairs: list[tuple[int, torch.Tensor, torch.Tensor]], num_out: int
+                ) -> torch.Tensor:
+        out = feats.new_zeros((num_out, weight.shape[2]))
+        for o, src, dst in pairs:
+            out.index_add_(0, dst, feats.index_select(0, src) @ weight[o])
+        ctx.save_for_backward(feats, weight)
+        ctx.pairs = pairs
+        return out
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad: torch.Tensor):
+        feats, weight = ctx.saved_tensors
+        need_feats, need_weight = ctx.needs_input_grad[:2]
+        grad_feats = torch.zeros_like(feats) if need_feats else None
+        grad_weight = torch.zeros_like(weight) if need_weight else None
+        for o, src, dst in reversed(ctx.pairs):
+            g = grad.index_select(0, dst)
+            if grad_weight is not None:
+                grad_weight[o] = feats.index_select(0, src).t().mm(g)
+            if grad_feats is not None:
+                grad_feats.index_add_(0, src, g.mm(weight[o].t()))
+        return grad_feats, grad_weight, None, None
+
+
+def gather_conv(feats: torch.Tensor, weight: torch.Tensor,
+                pairs: list[tuple[int, torch.Tensor, torch.Tensor]], num_out: int
+                ) -> torch.Tensor:
+    """(``num_out``, C_out) sums ``feats[src] @ weight[o]`` into rows ``dst`` for each
+    ``(o, src, dst)`` of ``pairs`` (offsets with no pair left out), differentiable in
+    ``feats`` and ``weight``."""
+    return _GatherConv.apply(feats, weight, [p for p in pairs if len(p[2])], num_out)
+
+
+def per_offset_conv(feats: torch.Tensor, weight: torch.Tensor,
+                    pairs: list[tuple[int, torch.Tensor, torch.Tensor]], num_out: int
+                    ) -> torch.Tensor:
+    """What :func:`gather_conv` computes, written as one autograd node per offset: the form
+    used before the nineteenth session, kept as the reference that tests and
+    ``benchmarks/bench_sparse_conv.py`` compare it with."""
+    out = feats.new_zeros((num_out, weight.shape[2]))
+    for o, src, dst in pairs:
+        if len(dst):
+            out = out.index_add(0, dst, feats.index_select(0, src) @ weight[o])
+    return out
+
+
 def _init_weight(weight: torch.Tensor, fan_in: int) -> None:
     bound = 1.0 / math.sqrt(fan_in)
     nn.init.uniform_(weight, -bound, bound)
@@ -135,10 +234,7 @@ class SubMConv3d(nn.Module):
         _init_weight(self.weight, c_in * kernel**3)
 
     def forward(self, feats: torch.Tensor, level: SparseLevel) -> torch.Tensor:
-        out = feats.new_zeros((feats.shape[0], self.weight.shape[2]))
-        for o, src, dst in level.subm_map(self.kernel):
-            if len(dst):
-                out = out.index_add(0, dst, feats.index_select(0, src) @ self.weight[o])
+        out = gather_conv(feats, self.weight, level.subm_map(self.kernel), feats.shape[0])
         return out + self.bias if self.bias is not None else out
 
 
@@ -153,11 +249,11 @@ class SparseDownConv3d(nn.Module):
 
     def forward(self, feats: torch.Tensor, parent: torch.Tensor, child_offset: torch.Tensor,
                 num_out: int) -> torch.Tensor:
-        out = feats.new_zeros((num_out, self.weight.shape[2]))
+        pairs = []
         for o in range(8):
             rows = torch.nonzero(child_offset == o).squeeze(1)
-            if len(rows):
-                out = out.index_add(0, parent[rows], feats.index_select(0, rows) @ self.weight[o])
+            pairs.append((o, rows, parent[rows]))
+        out = gather_conv(feats, self.weight, pairs, num_out)
         return out + self.bias if self.bias is not None else out
 
 

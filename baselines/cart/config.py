@@ -459,13 +459,16 @@ def _default() -> CartConfig:
     # stages run at once, one core each (stage_schedule "concurrent"); the sixteenth session's
     # steps (6000 and 5000, 4400 and 3400 before) took Seg-Net about 22 min after the front
     # classifier's 3, and Art-Net about 25 min; the caps keep a slower or busier machine within 30
-    # min (a cap that bites is recorded in the training log). The front classifier trains first in
-    # Seg-Net's process, so Seg-Net's cap is 4 min shorter. Its 3000 steps took 268-303 s with the
-    # other core busy, so that cap can stop it a little short; 1200 left open laptops turned front
-    # to back (README.md "Measured: the front classifier trained longer"). The clustering was
-    # chosen on the default preset's validation split (2048 points, parts of at least 64), and so
-    # was the median motion vote: README.md "Measured: clustering at inference". So was
-    # nearest_max (tenth session), and TTSA by search with 0.5-degree steps and the 4 Seg-Net
+    # min (a cap that bites is recorded in the training log). With the nineteenth session's faster
+    # sparse convolution Seg-Net's 6000 took 21.7 min on a slower machine, whose Art-Net met its
+    # cap after 4932 steps (README.md "Measured: a faster sparse convolution"). The front
+    # classifier trains first in Seg-Net's process, so Seg-Net's cap is 4 min shorter. Its 3000
+    # steps took 268-303 s with the other core busy, so that cap can stop it a little short; 1200
+    # left open laptops turned front to back (README.md "Measured: the front classifier trained
+    # longer"). The clustering was chosen on the default preset's validation split (2048 points,
+    # parts of at least 64), and so was the median motion vote: README.md "Measured: clustering
+    # at inference". So was nearest_max (tenth session), and TTSA by search with 0.5-degree
+    # steps and the 4 Seg-Net
     # views (eleventh session, "Measured: TTSA by search" and "Measured: Seg-Net read from four
     # turns"), and the motion weights of Seg-Net's state (twelfth session, "Motion from Seg-Net's
     # state"), and the hinge split (thirteenth session, "Measured: a part split by its hinges"),

@@ -18,11 +18,9 @@ on what else runs on it, and nothing here is asserted anywhere.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
-from collections.abc import Callable
 
 import torch
+from bench_knn import median_ms  # run as a script: benchmarks/ is on sys.path
 
 from baselines.common.sparse_unet import (
     SparseHierarchy,
@@ -35,23 +33,13 @@ from cartbench.data.torch_dataset import CartDataset, collate
 WIDTHS = (16, 32, 48, 64, 96)
 
 
-def _median_ms(fn: Callable[[], object], reps: int) -> float:
-    fn()  # warm-up
-    times = []
-    for _ in range(reps):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times) * 1000
-
-
 def _time_conv(conv, x: torch.Tensor, w: torch.Tensor, pairs: list, g: torch.Tensor,
                reps: int) -> tuple[float, tuple[torch.Tensor, torch.Tensor]]:
     """Median ms of ``conv``'s forward and backward pass, and its gradients for ``x``, ``w``."""
     x.grad, w.grad = None, None
     conv(x, w, pairs, len(x)).backward(g)
     grads = (x.grad.clone(), w.grad.clone())
-    return _median_ms(lambda: conv(x, w, pairs, len(x)).backward(g), reps), grads
+    return median_ms(lambda: conv(x, w, pairs, len(x)).backward(g), reps), grads
 
 
 def _maps(coords: torch.Tensor, levels: int, grid_cells: int | None) -> list:
@@ -98,7 +86,7 @@ def main() -> int:
                for la, lb in zip(grid, table, strict=True)
                for (_, sa, da), (_, sb, db) in zip(la, lb, strict=True))
     for name, cells in (("index grid", None), ("key table", 0)):
-        ms = _median_ms(lambda cells=cells: _maps(coords, args.levels, cells), args.reps)
+        ms = median_ms(lambda cells=cells: _maps(coords, args.levels, cells), args.reps)
         print(f"hierarchy and kernel maps, {name}: {ms:.2f} ms")
     print(f"  maps equal: {same}")
     print(f"threads={torch.get_num_threads()} batch={len(points)} voxel={args.voxel} D")

@@ -9,8 +9,9 @@ bounding box (or, where that box would exceed ``_GRID_CELLS`` cells, a sorted 1-
 It is exact (matches dense ``conv3d`` on the active sites) and thread-count independent, unlike
 spconv 2.3.8's CPU kernels (project note on CPU feasibility, Sec. 4: spconv races with >1 thread
 and needs a ``get_current_stream`` shim for backward; that note timed a pure-torch path at about
-1.7x single-thread spconv's time; this module's layers take about half that path's time,
-``benchmarks/bench_sparse_conv.py``, and spconv was not timed again).
+1.7x single-thread spconv's time; this module's layers take about half the time of its earlier
+per-offset form, :func:`per_offset_conv`, ``benchmarks/bench_sparse_conv.py``; spconv was not
+timed again).
 
 The submanifold and down convolutions run through :class:`_GatherConv`, one autograd node per
 layer that accumulates in place. It does the arithmetic of the per-offset graph
@@ -87,7 +88,8 @@ class SparseLevel:
                  ) -> list[tuple[int, torch.Tensor, torch.Tensor]]:
         """For each offset index ``o`` of a ``kernel``^3 window: (o, input rows, output rows),
         output rows ascending. ``grid_cells`` caps the dense index grid (``_GRID_CELLS`` when
-        None; 0 always uses the sorted key table)."""
+        None; 0 always uses the sorted key table); the maps are cached per kernel, so it acts
+        on the first call for a kernel only."""
         if kernel not in self._subm_maps:
             r = kernel // 2
             shifted = self._grid_lookup(r, _GRID_CELLS if grid_cells is None else grid_cells)
@@ -158,7 +160,8 @@ class SparseHierarchy:
 
 class _GatherConv(torch.autograd.Function):
     """``out[dst] += feats[src] @ weight[o]`` over each ``(o, src, dst)`` of ``pairs``, in
-    order, into zeros (``num_out``, C_out); each ``dst`` lists a row at most once.
+    order, into zeros (``num_out``, C_out); each offset ``o`` comes at most once, and each
+    ``dst`` lists a row at most once.
 
     The backward pass gathers the output gradient per offset and scatters in place, visiting
     the offsets in reverse, the order in which autograd accumulates the per-offset graph's

@@ -310,7 +310,7 @@ class CartConfig:
     #: (``train.column_type_weights``). 0 (the paper's and what older checkpoints mean): every
     #: command weighs the same. Unlike ``art_balance`` it draws the clouds as they are, so
     #: the other terms see the common columns as often as without it. Measured with p = 1
-    #: on three seeds and p = 0.5 on two, and left off: README.md "Measured: Art-Net's
+    #: and p = 0.5 on three seeds each, and left off: README.md "Measured: Art-Net's
     #: joint-type term weighted by column".
     art_type_balance: float = 0.0
     #: Seg-Net articulation augmentation: the probability that each movable part of a training
@@ -455,26 +455,26 @@ _NESTED = {
 
 
 def _default() -> CartConfig:
-    # Sized for a 2-core CPU and the default preset (2700 training clouds of 2048 points): the two
-    # stages run at once, one core each (stage_schedule "concurrent"); the sixteenth session's
-    # steps (6000 and 5000, 4400 and 3400 before) took Seg-Net about 22 min after the front
-    # classifier's 3, and Art-Net about 25 min; the caps keep a slower or busier machine within 30
-    # min (a cap that bites is recorded in the training log). With the nineteenth session's faster
-    # sparse convolution Seg-Net's 6000 took 21.7 min on a slower machine, whose Art-Net met its
-    # cap after 4932 steps (README.md "Measured: a faster sparse convolution"). The front
-    # classifier trains first in Seg-Net's process, so Seg-Net's cap is 4 min shorter. Its 3000
-    # steps took 268-303 s with the other core busy, so that cap can stop it a little short; 1200
-    # left open laptops turned front to back (README.md "Measured: the front classifier trained
-    # longer"). The clustering was chosen on the default preset's validation split (2048 points,
-    # parts of at least 64), and so was the median motion vote: README.md "Measured: clustering
-    # at inference". So was nearest_max (tenth session), and TTSA by search with 0.5-degree
-    # steps and the 4 Seg-Net
-    # views (eleventh session, "Measured: TTSA by search" and "Measured: Seg-Net read from four
-    # turns"), and the motion weights of Seg-Net's state (twelfth session, "Motion from Seg-Net's
-    # state"), and the hinge split (thirteenth session, "Measured: a part split by its hinges"),
-    # and the turn direction that agrees with Seg-Net's yaw (fifteenth session, "Measured: the
-    # turn direction that agrees with Seg-Net"), and the longer plan and the command thresholds
-    # (sixteenth session, "Measured: a longer plan, and a command point read as static").
+    # Sized for a 2-core CPU and the default preset (2700 training clouds of 2048 points): the
+    # two stages run at once, one core each (stage_schedule "concurrent"); the sixteenth
+    # session's steps (6000 and 5000, 4400 and 3400 before) took Seg-Net about 22 min after the
+    # front classifier's 3, and Art-Net about 25 min; the caps keep a slower or busier machine
+    # within 30 min (a cap that bites is recorded in the training log). With the nineteenth
+    # session's faster sparse convolution Seg-Net's 6000 took 21.7 min on a slower machine,
+    # whose Art-Net met its cap after 4932 steps (README.md "Measured: a faster sparse
+    # convolution"). The front classifier trains first in Seg-Net's process, so Seg-Net's cap is
+    # 4 min shorter. Its 3000 steps took 268-303 s with the other core busy, so that cap can
+    # stop it a little short; 1200 left open laptops turned front to back (README.md "Measured:
+    # the front classifier trained longer"). The clustering was chosen on the default preset's
+    # validation split (2048 points, parts of at least 64), and so was the median motion vote:
+    # README.md "Measured: clustering at inference". So was nearest_max (tenth session), and
+    # TTSA by search with 0.5-degree steps and the 4 Seg-Net views (eleventh session, "Measured:
+    # TTSA by search" and "Measured: Seg-Net read from four turns"), and the motion weights of
+    # Seg-Net's state (twelfth session, "Motion from Seg-Net's state"), and the hinge split
+    # (thirteenth session, "Measured: a part split by its hinges"), and the turn direction that
+    # agrees with Seg-Net's yaw (fifteenth session, "Measured: the turn direction that agrees
+    # with Seg-Net"), and the longer plan and the command thresholds (sixteenth session,
+    # "Measured: a longer plan, and a command point read as static").
     return CartConfig(
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
                               views=4, command_thresholds=(0.4, 0.3, 0.2, 0.1)),

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -119,11 +120,7 @@ def balanced_repeats(row_columns: list[set[str]], power: float = 1.0) -> np.ndar
     power))``, where ``n`` is the number of rows holding the row's column (its rarest one if
     it holds several) and ``n_max`` the count of the most common column; 1 for a row with no
     column. ``power`` 1 is ``art_balance = "columns"``, 0.5 is ``"sqrt"``."""
-    count: dict[str, int] = {}
-    for cols in row_columns:
-        for c in cols:
-            count[c] = count.get(c, 0) + 1
-    weight = count_weights(count, power)
+    weight = count_weights(Counter(c for cols in row_columns for c in cols), power)
     return np.array([max((max(1, round(weight[c])) for c in cols), default=1)
                      for cols in row_columns], np.int64)
 
@@ -157,10 +154,8 @@ def column_type_weights(path: str | os.PathLike, power: float) -> dict[str, floa
     """Art-Net's joint-type term weight per Table-1 column (``"category/joint_type"``) of a
     labelled split file's commands: :func:`count_weights` of the columns' command counts
     (``art_type_balance``). A column the file lacks is absent (weight 1 where it is read)."""
-    count: dict[str, int] = {}
-    for _, col in command_columns(path, "art_type_balance")[1]:
-        count[col] = count.get(col, 0) + 1
-    return count_weights(count, power)
+    columns = command_columns(path, "art_type_balance")[1]
+    return count_weights(Counter(col for _, col in columns), power)
 
 
 def count_weights(count: dict[str, int], power: float) -> dict[str, float]:

@@ -92,23 +92,26 @@ class SparseLevel:
         on the first call for a kernel only."""
         if kernel not in self._subm_maps:
             r = kernel // 2
-            shifted = self._grid_lookup(r, _GRID_CELLS if grid_cells is None else grid_cells)
+            shifted = (self._grid_lookup(r, _GRID_CELLS if grid_cells is None else grid_cells)
+                       or self._table_lookup)
             pairs = []
             for o, (di, dj, dk) in enumerate(itertools.product(range(-r, r + 1), repeat=3)):
-                if shifted is not None:
-                    src = shifted(di, dj, dk)
-                else:
-                    src = self.lookup(self.coords + self.coords.new_tensor([0, di, dj, dk]))
+                src = shifted(di, dj, dk)
                 out_rows = torch.nonzero(src >= 0).squeeze(1)
                 pairs.append((o, src[out_rows], out_rows))
             self._subm_maps[kernel] = pairs
         return self._subm_maps[kernel]
 
+    def _table_lookup(self, di: int, dj: int, dk: int) -> torch.Tensor:
+        """For each site, the row of the site at offset (di, dj, dk), or -1: :meth:`lookup`."""
+        return self.lookup(self.coords + self.coords.new_tensor([0, di, dj, dk]))
+
     def _grid_lookup(self, r: int, max_cells: int):
         """A function ``(di, dj, dk) -> rows`` giving, for each site, the row of the site at that
-        offset (|offset| <= ``r`` per axis), or -1 where none is active; read from a dense grid
-        over the sites' bounding box padded by ``r``. None where that grid would exceed
-        ``max_cells`` cells (or the level is empty)."""
+        offset (|offset| <= ``r`` per axis), or -1 where none is active, as
+        :meth:`_table_lookup` gives it, but read from a dense grid over the sites' bounding box
+        padded by ``r``. None where that grid would exceed ``max_cells`` cells (or the level is
+        empty)."""
         if len(self) == 0:
             return None
         lo = self.coords.min(0).values - self.coords.new_tensor([0, r, r, r])

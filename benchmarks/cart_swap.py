@@ -45,6 +45,9 @@ class Stage:
     prefix: str  # its log.csv columns
     config: str  # its StageConfig field
     train: Callable[[torch.nn.Module, str, CartConfig, Callable, StageProgress], object]
+    #: log.csv's step of the stage's step 0: the train command numbers Art-Net's steps on from
+    #: Seg-Net's planned ones (``baselines/cart/method.py``)
+    log_offset: Callable[[CartConfig], int]
 
 
 STAGES = {
@@ -54,7 +57,8 @@ STAGES = {
          "seg_point_weight", "stage_schedule", "canonical_yaw"),
         "art_", "art_train",
         lambda net, data, cfg, hook, progress: train_artnet(
-            net, art_dataset(data, cfg), None, cfg, "cpu", hook, progress)),
+            net, art_dataset(data, cfg), None, cfg, "cpu", hook, progress),
+        lambda cfg: cfg.seg_train.steps),
     # canonical_yaw decides both Seg-Net's yaw head and Art-Net's frame
     "segnet": Stage(
         "segnet", "Seg-Net", "Art-Net and front classifier",
@@ -62,7 +66,8 @@ STAGES = {
          "art_type_balance", "quarter", "quarter_train", "stage_schedule", "canonical_yaw"),
         "seg_", "seg_train",
         lambda net, data, cfg, hook, progress: train_segnet(
-            net, seg_dataset(data, cfg), cfg, "cpu", hook, progress)),
+            net, seg_dataset(data, cfg), cfg, "cpu", hook, progress),
+        lambda cfg: 0),
 }
 
 
@@ -126,8 +131,8 @@ def write_swapped(run: Path, out: Path, model: CartModel, meta: dict, stage: str
 def logged_losses(run: Path, prefix: str, first_step: int = 0
                   ) -> dict[int, dict[str, float]]:
     """The losses of the stage whose log.csv columns start with ``prefix`` (``"art_"``,
-    ``"seg_"``), by the stage's own step (1-based; log.csv counts Art-Net's steps on from
-    Seg-Net's, so pass ``first_step`` = Seg-Net's steps for Art-Net)."""
+    ``"seg_"``), by the stage's own step (1-based): log.csv's step minus ``first_step``
+    (:attr:`Stage.log_offset`)."""
     out = {}
     with open(run / "log.csv", newline="") as f:
         for row in csv.DictReader(f):
@@ -171,8 +176,7 @@ def swap_main(stage_key: str, description: str) -> None:
     # losses must be the logged ones (a swapped run has no log.csv to compare with).
     same_run = (set(overrides) <= {f"{stage.config}.max_minutes"}
                 and (run / "log.csv").is_file())
-    first_step = cfg0.seg_train.steps if stage.key == "artnet" else 0
-    logged = logged_losses(run, stage.prefix, first_step) if same_run else {}
+    logged = logged_losses(run, stage.prefix, stage.log_offset(cfg0)) if same_run else {}
 
     def on_step(_stage: str, step: int, values: dict[str, float]) -> None:
         if step <= CHECK_STEPS:
@@ -185,7 +189,6 @@ def swap_main(stage_key: str, description: str) -> None:
     out.mkdir(parents=True, exist_ok=True)
     progress = StageProgress.in_folder(out / "progress", stage.key, cfg.to_dict(), 200)
     log = stage.train(net, args.data, cfg, on_step, progress).to_dict()
-    net.eval()
     model.cfg = cfg
     setattr(model, stage.key, net)  # the run's other network and front classifier
     final = write_swapped(run, out, model, meta, stage.key, log, overrides)

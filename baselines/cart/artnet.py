@@ -14,7 +14,9 @@ The part-aware encoding: the K-dim one-hot of k goes through an MLP (``command_w
 broadcast to the part's points; concatenated with the PointNet++ point feature it is the fused
 feature every head reads. With ``cfg.part_input`` (an option, README.md) PointNet++ also reads
 the commanded part's mask as a fourth input channel, one pass per command, so its features
-know which part is meant; the paper's PointNet++ sees xyz only. Each head is an MLP with one
+know which part is meant; the paper's PointNet++ sees xyz only. With ``cfg.normal_input`` (an
+option) it also reads each point's sign-free PCA-normal features (``normals.py``), computed
+from the cloud it is given unless the caller passes the normals. Each head is an MLP with one
 hidden layer (README.md: why not one linear layer). ``motion_head`` is a separate module so
 TTSA can adapt it alone.
 """
@@ -28,6 +30,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from baselines.cart.config import ArtNetConfig
+from baselines.common.normals import NORMAL_CHANNELS, cloud_normals, normal_features
 from baselines.common.pointnet2 import PointNet2Seg, SALevel
 
 
@@ -50,7 +53,8 @@ class ArtNet(nn.Module):
         super().__init__()
         self.cfg, self.K = cfg, int(K)
         levels = [SALevel(lv[0], float(lv[1]), int(lv[2]), tuple(lv[3])) for lv in cfg.sa_levels]
-        self.backbone = PointNet2Seg(4 if cfg.part_input else 3, levels, cfg.fp_widths)
+        c_in = 3 + (NORMAL_CHANNELS if cfg.normal_input else 0) + (1 if cfg.part_input else 0)
+        self.backbone = PointNet2Seg(c_in, levels, cfg.fp_widths)
         self.command_mlp = nn.Sequential(nn.Linear(self.K, cfg.command_width), nn.ReLU())
         c = self.backbone.out_channels + cfg.command_width
         w = cfg.head_width
@@ -59,18 +63,26 @@ class ArtNet(nn.Module):
         self.revolute_head = _head(c, w, 7)  # axis (3), projection direction (3), distance (1)
         self.motion_head = _head(c, w, 1)
 
-    def point_features(self, points: torch.Tensor,
-                       part_mask: torch.Tensor | None = None) -> torch.Tensor:
+    def point_features(self, points: torch.Tensor, part_mask: torch.Tensor | None = None,
+                       normals: torch.Tensor | None = None) -> torch.Tensor:
         """PointNet++ features of clouds (B, N, 3): (B, N, F), or with ``cfg.part_input``
-        (B, C, N, F), one pass per command over xyz plus its part mask ``part_mask`` (B, C, N)."""
+        (B, C, N, F), one pass per command over its input plus its part mask ``part_mask``
+        (B, C, N). With ``cfg.normal_input`` the input holds the normals' features, from
+        ``normals`` (B, N, 3) if given, else estimated from ``points``."""
+        feats = points
+        if self.cfg.normal_input:
+            if normals is None:
+                normals = cloud_normals(points, self.cfg.normal_neighbours)
+            feats = torch.cat([points, normal_features(normals)], dim=-1)
         if not self.cfg.part_input:
-            return self.backbone(points, points)
+            return self.backbone(points, feats)
         if part_mask is None:
             raise ValueError("this Art-Net reads the commanded part's mask (artnet.part_input); "
                              "expected part_mask (B, C, N), got None")
         b, c, n = part_mask.shape
         xyz = points.unsqueeze(1).expand(b, c, n, 3).reshape(b * c, n, 3)
-        feats = torch.cat([xyz, part_mask.reshape(b * c, n, 1).to(points.dtype)], dim=-1)
+        per_cmd = feats.unsqueeze(1).expand(b, c, n, feats.shape[-1]).reshape(b * c, n, -1)
+        feats = torch.cat([per_cmd, part_mask.reshape(b * c, n, 1).to(points.dtype)], dim=-1)
         return self.backbone(xyz, feats).reshape(b, c, n, -1)
 
     def fuse(self, feats: torch.Tensor, target_node: torch.Tensor) -> torch.Tensor:
@@ -111,10 +123,12 @@ class ArtNet(nn.Module):
 
     def forward(self, points: torch.Tensor, target_node: torch.Tensor,
                 part_mask: torch.Tensor | None = None,
-                where: torch.Tensor | None = None) -> ArtOutput:
+                where: torch.Tensor | None = None,
+                normals: torch.Tensor | None = None) -> ArtOutput:
         """Outputs at every point, or with ``where`` (B, C, N) only there (zero elsewhere;
-        :meth:`decode_where`), as training does with the commanded parts' points."""
-        feats = self.point_features(points, part_mask)
+        :meth:`decode_where`), as training does with the commanded parts' points; ``normals``
+        as :meth:`point_features`."""
+        feats = self.point_features(points, part_mask, normals)
         if where is not None:
             return self.decode_where(feats, target_node, where)
         return self.decode(self.fuse(feats, target_node))

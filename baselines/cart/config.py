@@ -33,14 +33,30 @@ LEGACY_AXIS_LOSS = "signed"
 LEGACY_TTSA_METHOD = "adam"
 
 
+def check_neighbours(net: str, k: object) -> None:
+    """``{net}.normal_neighbours`` must be an integer >= 3 (a PCA normal needs a plane)."""
+    if isinstance(k, bool) or not isinstance(k, int) or k < 3:
+        raise ValueError(f"{net}.normal_neighbours must be an integer >= 3, got {k!r}")
+
+
 @dataclass(frozen=True)
 class SegNetConfig:
-    """Seg-Net: sparse U-Net over ``voxel_size`` voxels, three MLP heads of width ``head_width``."""
+    """Seg-Net: sparse U-Net over ``voxel_size`` voxels, three MLP heads of width ``head_width``.
+
+    ``normal_input``: each voxel and each point also read the six sign-free entries of ``n n^T``
+    of the point's PCA normal over ``normal_neighbours`` nearest points (``normals.py``;
+    README.md "Normals as network input", an option); False is the paper's and what older
+    checkpoints mean."""
 
     voxel_size: float = 0.02
     channels: tuple[int, ...] = (16, 32, 48, 64, 96)
     reps: int = 1
     head_width: int = 64
+    normal_input: bool = False
+    normal_neighbours: int = 16
+
+    def __post_init__(self) -> None:
+        check_neighbours("segnet", self.normal_neighbours)
 
 
 @dataclass(frozen=True)
@@ -59,6 +75,11 @@ class ArtNetConfig:
     ``part_input``: PointNet++ reads the commanded part's mask as a fourth input channel (one
     pass per command; README.md "Part mask as PointNet++ input", an option); the paper's
     PointNet++ reads xyz only (False, the default and what older checkpoints mean).
+
+    ``normal_input``: PointNet++ also reads each point's surface orientation, the six sign-free
+    entries of ``n n^T`` of its PCA normal over ``normal_neighbours`` nearest points
+    (``baselines/common/normals.py``; README.md "Normals as network input", an option);
+    False is the paper's and what older checkpoints mean.
     """
 
     sa_levels: tuple[tuple, ...] = (
@@ -71,8 +92,11 @@ class ArtNetConfig:
     head_width: int = 64
     axis_loss: str = "signed"
     part_input: bool = False
+    normal_input: bool = False
+    normal_neighbours: int = 16
 
     def __post_init__(self) -> None:
+        check_neighbours("artnet", self.normal_neighbours)
         if self.axis_loss not in AXIS_LOSSES:
             raise ValueError(f"artnet.axis_loss must be one of {', '.join(AXIS_LOSSES)}, "
                              f"got {self.axis_loss!r}")
@@ -474,8 +498,10 @@ def _default() -> CartConfig:
     # (thirteenth session, "Measured: a part split by its hinges"), and the turn direction that
     # agrees with Seg-Net's yaw (fifteenth session, "Measured: the turn direction that agrees
     # with Seg-Net"), and the longer plan and the command thresholds (sixteenth session,
-    # "Measured: a longer plan, and a command point read as static").
+    # "Measured: a longer plan, and a command point read as static"). Art-Net reads PCA normals
+    # since the twenty-first session ("Measured: normals as network input").
     return CartConfig(
+        artnet=ArtNetConfig(normal_input=True),
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
                               views=4, command_thresholds=(0.4, 0.3, 0.2, 0.1)),
         vote=VoteConfig(motion="median", state_weight_revolute=0.2, state_weight_prismatic=1.0,

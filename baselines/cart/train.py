@@ -39,6 +39,7 @@ from baselines.cart.progress import DEFAULT_EVERY, StageProgress
 from baselines.cart.quarter import QuarterNet, category_codes, quarter_terms
 from baselines.cart.ranges import JointRanges
 from baselines.cart.segnet import SegNet
+from baselines.common.normals import cloud_normals
 from baselines.common.schedule import cosine_lr, stage_progress
 from cartbench.data import open_split
 from cartbench.data.sample import Command
@@ -209,10 +210,11 @@ def stack_items(items: list[dict]) -> dict:
 
 
 def turn(batch: dict, angle: torch.Tensor) -> dict:
-    """``batch`` with sample ``i`` turned by ``angle[i]`` rad about +z: points, offsets, axes and
-    pivots, and the sample's ``yaw`` (object frame to sample frame) raised by the same angle."""
+    """``batch`` with sample ``i`` turned by ``angle[i]`` rad about +z: points, normals, offsets,
+    axes and pivots, and the sample's ``yaw`` (object frame to sample frame) raised by the same
+    angle."""
     out = dict(batch)
-    for key in ("points", "point_offset", "command_axis", "command_pivot"):
+    for key in ("points", "point_normal", "point_offset", "command_axis", "command_pivot"):
         if key in out:
             out[key] = rotate_z(out[key], angle)
     if "yaw" in out:
@@ -345,16 +347,40 @@ def _stage_loop(name: str, stage: StageConfig, model: torch.nn.Module, ds: CartD
     return log
 
 
+class NormalCache:
+    """Each training row's PCA normals (N, 3), sample frame (``segnet.normal_input``,
+    ``artnet.normal_input``), estimated the first time the row is drawn and kept: a row's cloud
+    is the same at every draw, and :func:`turn` rotates the normals with it."""
+
+    def __init__(self, neighbours: int) -> None:
+        self.neighbours, self.rows = int(neighbours), {}
+
+    def __call__(self, batch: dict) -> dict:
+        """``batch`` with ``point_normal`` (B, N, 3)."""
+        for i, row in enumerate(batch["index"]):
+            if int(row) not in self.rows:
+                self.rows[int(row)] = cloud_normals(batch["points"][i:i + 1],
+                                                    self.neighbours)[0]
+        return batch | {"point_normal": torch.stack([self.rows[int(r)]
+                                                     for r in batch["index"]])}
+
+
 def train_segnet(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str = "cpu",
                  on_step: StepHook | None = None, progress: StageProgress | None = None
                  ) -> StageLog:
     """Seg-Net on ``ds``; with ``progress``, resumable (:func:`_stage_loop`)."""
     rng = np.random.default_rng([cfg.seed, 1])
+    # an articulated cloud is new at each draw, so its normals are estimated in the forward pass
+    normals = (NormalCache(cfg.segnet.normal_neighbours)
+               if cfg.segnet.normal_input and not isinstance(ds, ArticulatedClouds) else None)
 
     def step(batch: dict) -> dict[str, torch.Tensor]:
+        if normals is not None:
+            batch = normals(batch)
         b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
-        return seg_loss(segnet(b["points"]), b["point_movable"], b["point_state"],
-                        b["point_offset"], batch_yaw(b) if cfg.canonical_yaw else None,
+        return seg_loss(segnet(b["points"], b.get("point_normal")), b["point_movable"],
+                        b["point_state"], b["point_offset"],
+                        batch_yaw(b) if cfg.canonical_yaw else None,
                         b["point_part"] if cfg.seg_point_weight == "part" else None)
 
     return _stage_loop("segnet", cfg.seg_train, segnet, ds, cfg.seed, rng, step, on_step,
@@ -466,8 +492,11 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
     torch.manual_seed(cfg.seed + 1)  # the same run in this process or in a concurrent one
     type_weights = (column_type_weights(ds.path, cfg.art_type_balance)
                     if cfg.art_type_balance > 0 else None)
+    normals = NormalCache(cfg.artnet.normal_neighbours) if cfg.artnet.normal_input else None
 
     def step(batch: dict) -> dict[str, torch.Tensor]:
+        if normals is not None:
+            batch = normals(batch)
         part = command_part_masks(batch, labels).to(device)
         type_weight = (None if type_weights is None
                        else command_type_weights(batch, type_weights).to(device))
@@ -477,7 +506,8 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
             b = _to(augment(batch, rng, cfg.yaw_augment_deg), device)
         out = artnet(b["points"], b["command_target_node"],
                      part if cfg.artnet.part_input else None,
-                     where=part & b["command_mask"].unsqueeze(-1))
+                     where=part & b["command_mask"].unsqueeze(-1),
+                     normals=b.get("point_normal"))
         return art_loss(out, b["points"], part, b["command_mask"], b["command_joint_type"],
                         b["command_axis"], b["command_pivot"], b["command_motion"],
                         cfg.artnet.axis_loss, type_weight=type_weight)

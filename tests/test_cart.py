@@ -119,11 +119,13 @@ def test_decoding_only_the_commanded_parts_matches_decoding_every_point(part_inp
         assert torch.allclose(a, b, atol=1e-5)
 
 
-def test_cart_model_with_part_input_predicts(tiny_split):
+@pytest.mark.parametrize("option", ["artnet.part_input", "artnet.normal_input",
+                                    "segnet.normal_input"])
+def test_cart_model_with_an_input_option_predicts(tiny_split, option):
     from cartbench.data import open_split
 
     torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({"artnet.part_input": True})
+    cfg = recipe("tiny").with_overrides({option: True})
     model = CartModel(cfg, K=3)
     with open_split(tiny_split["test"]) as f:
         s = f.sample(0)

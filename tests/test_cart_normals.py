@@ -162,17 +162,3 @@ def test_training_cache_turns_with_the_batch():
     direct = cloud_normals(turned["points"].double(), 10)
     cos = (turned["point_normal"].double() * direct).sum(-1).abs()
     assert cos.min() > 1 - 1e-5
-
-
-def test_cart_model_with_normals_predicts(tiny_split):
-    from cartbench.data import open_split
-
-    torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({"artnet.normal_input": True})
-    model = CartModel(cfg, K=3)
-    with open_split(tiny_split["test"]) as f:
-        s = f.sample(0)
-    ans = model.predict(s.points, [(s.commands[0].point_index, 2)], ttsa=True, ttsa_steps=2)
-    a = ans.commands[0]
-    assert a.axis.shape == (3,) and abs(np.linalg.norm(a.axis) - 1) < 1e-5
-    assert np.isfinite(a.motion)

@@ -1,5 +1,5 @@
-"""PCA normals as Art-Net input (``artnet.normal_input``): the estimate, its sign-free features,
-the training cache and both networks reading them."""
+"""PCA normals as network input (``segnet.normal_input``, ``artnet.normal_input``): the
+estimate, its sign-free features, the training cache and both networks reading them."""
 
 from __future__ import annotations
 

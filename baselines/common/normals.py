@@ -28,7 +28,8 @@ def pca_normals(points: np.ndarray, k: int) -> np.ndarray:
         raise ValueError(f"expected 3 <= k <= {n} neighbours, got {k}")
     p = points.astype(np.float64)
     _, idx = cKDTree(p).query(p, k)
-    nb = p[idx] - p[idx].mean(axis=1, keepdims=True)  # (N, k, 3)
+    nb = p[idx]  # (N, k, 3)
+    nb = nb - nb.mean(axis=1, keepdims=True)
     cov = np.einsum("nki,nkj->nij", nb, nb) / k
     _, vec = np.linalg.eigh(cov)  # eigenvalues ascending
     return vec[:, :, 0]

@@ -108,7 +108,8 @@ def test_sequential_run_interrupted_in_each_stage_resumes_to_the_same_weights(ti
 
 def test_concurrent_run_interrupted_resumes_both_stages_to_the_same_weights(tiny_split,
                                                                            tmp_path):
-    cfg = _cfg(stage_schedule="concurrent")
+    # the default recipe's schedule and Art-Net input (normals, re-estimated after a resume)
+    cfg = _cfg(stage_schedule="concurrent", **{"artnet.normal_input": True})
     whole, _ = train_cart(tiny_split["train"], cfg)
     folder = tmp_path / "progress"
     # The parent stops when Art-Net's step 4 reaches it, and terminates the Art-Net child.

@@ -105,7 +105,7 @@ def test_predict_without_joint_ranges_says_what_is_missing():
 
 def test_state_weight_settings_are_checked_and_default_to_the_paper():
     cfg = recipe("default")
-    assert (cfg.vote.state_weight_revolute, cfg.vote.state_weight_prismatic) == (0.2, 1.0)
+    assert (cfg.vote.state_weight_revolute, cfg.vote.state_weight_prismatic) == (0.2, 0.75)
     assert recipe("paper").vote.state_weight(True) == recipe("tiny").vote.state_weight(False) == 0
     legacy = cfg.to_dict()
     del legacy["vote"]["state_weight_revolute"], legacy["vote"]["state_weight_prismatic"]

@@ -16,6 +16,7 @@ from cartbench.errors import CartbenchError
 AXIS_LOSSES = ("signed", "sign_agnostic", "upward")
 #: How the per-point axes of a part are voted into one (see :class:`VoteConfig`).
 AXIS_VOTES = ("mean", "principal")
+PRISMATIC_RANGES = ("category", "extent")
 #: How the per-point motions of a part are voted (see :class:`VoteConfig`).
 MOTION_VOTES = ("mean", "median")
 #: How the two training stages are scheduled (see :class:`CartConfig`).
@@ -159,6 +160,10 @@ class VoteConfig:
     s) * R``, a blend of Art-Net's voted motion with the one that Seg-Net's state ``s`` of the
     part (the median over its points) and the category's joint range ``R`` learnt from the
     training split (``ranges.py``) give; README.md "Motion from Seg-Net's state".
+    ``prismatic_range``: a prismatic part's ``R`` is its category's median (``"category"``,
+    what older checkpoints mean) or, ``"extent"`` (README.md "Prismatic range from the
+    object's extent"), the training split's range / extent ratio times the extent of the
+    cloud's static points along the predicted axis (``ranges.JointRanges.prismatic_range``).
 
     ``hinge_split`` (D; 0 = off, the paper's and what older checkpoints mean): a revolute
     part whose points' predicted hinge lines fall in two groups more than this far apart is
@@ -167,6 +172,7 @@ class VoteConfig:
     motion: str = "mean"
     state_weight_revolute: float = 0.0
     state_weight_prismatic: float = 0.0
+    prismatic_range: str = "category"
     hinge_split: float = 0.0
 
     def state_weight(self, revolute: bool) -> float:
@@ -180,6 +186,9 @@ class VoteConfig:
         if not float(self.hinge_split) >= 0.0:
             raise ValueError(f"vote.hinge_split must be >= 0 (0 = off), got "
                              f"{self.hinge_split!r}")
+        if self.prismatic_range not in PRISMATIC_RANGES:
+            raise ValueError(f"vote.prismatic_range must be one of {', '.join(PRISMATIC_RANGES)}"
+                             f", got {self.prismatic_range!r}")
         if self.axis not in AXIS_VOTES:
             raise ValueError(f"vote.axis must be one of {', '.join(AXIS_VOTES)}, "
                              f"got {self.axis!r}")
@@ -499,13 +508,15 @@ def _default() -> CartConfig:
     # agrees with Seg-Net's yaw (fifteenth session, "Measured: the turn direction that agrees
     # with Seg-Net"), and the longer plan and the command thresholds (sixteenth session,
     # "Measured: a longer plan, and a command point read as static"). Art-Net reads PCA normals
-    # since the twenty-first session ("Measured: normals as network input").
+    # since the twenty-first session ("Measured: normals as network input"); a prismatic range
+    # comes from the object's extent, blended at 0.75, since the twenty-second (validation:
+    # "Measured: prismatic range from the object's extent").
     return CartConfig(
         artnet=ArtNetConfig(normal_input=True),
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
                               views=4, command_thresholds=(0.4, 0.3, 0.2, 0.1)),
-        vote=VoteConfig(motion="median", state_weight_revolute=0.2, state_weight_prismatic=1.0,
-                        hinge_split=0.45),
+        vote=VoteConfig(motion="median", state_weight_revolute=0.2, state_weight_prismatic=0.75,
+                        prismatic_range="extent", hinge_split=0.45),
         seg_train=StageConfig(steps=6000, batch_size=8, lr=2e-3, max_minutes=24.5),
         art_train=StageConfig(steps=5000, batch_size=8, lr=1e-3, max_minutes=28.5),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),

@@ -243,13 +243,22 @@ class CartModel:
                                                category)))
         return coarse
 
-    def joint_range(self, category: str | None, revolute: bool) -> float:
-        """The training split's median range (rad or D) of such a joint in ``category``."""
+    def joint_range(self, category: str | None, revolute: bool,
+                    static_points: np.ndarray | None = None,
+                    axis: np.ndarray | None = None) -> float:
+        """The range (rad or D) of such a joint in ``category``: the training split's median,
+        or for a prismatic joint with ``vote.prismatic_range == "extent"`` the one the extent
+        of the cloud's ``static_points`` (M, 3) along its ``axis`` (3,) gives (one frame)."""
         if self.joint_ranges is None:
             raise CartbenchError("vote.state_weight_* > 0 needs the training split's joint "
                                  "ranges, which this checkpoint does not carry (trained before "
                                  "they were stored); set vote.state_weight_revolute and "
                                  "vote.state_weight_prismatic to 0, or retrain")
+        if not revolute and self.cfg.vote.prismatic_range == "extent":
+            if static_points is None or axis is None:
+                raise ValueError("a prismatic range from the extent needs the static points "
+                                 "and the axis")
+            return self.joint_ranges.prismatic_range(category, static_points, axis)
         return self.joint_ranges.range_of(category, "revolute" if revolute else "prismatic")
 
     def hinge_part(self, out: ArtOutput, c: int, part_index: np.ndarray, pts: torch.Tensor,
@@ -317,9 +326,12 @@ class CartModel:
                                    k / (self.K - 1), signs, self.cfg.vote.motion))
             weight = self.cfg.vote.state_weight(revolute)
             if weight > 0:
+                # Both in Art-Net's frame; the extent does not depend on the frame's yaw.
+                joint_range = self.joint_range(category, revolute,
+                                               pts.cpu().numpy()[clusters.labels == 0],
+                                               axis.cpu().numpy())
                 motion = blended_motion(float(motion), clusters.state_of(idx_np),
-                                        k / (self.K - 1),
-                                        self.joint_range(category, revolute), weight)
+                                        k / (self.K - 1), joint_range, weight)
             out_axis = self.from_art_frame(axis, yaw)
             out_pivot = None if pivot is None else self.from_art_frame(pivot, yaw)
             answers.append(CommandAnswer(

@@ -6,6 +6,13 @@ units needs the part's range too, ``phi = (k / (K - 1) - s) * (q_open - q_closed
 category and joint type, the median range of the training split's movable parts: radians for
 revolute joints, D for prismatic ones. A category the split lacks falls back to the median of
 all its parts of that joint type.
+
+A drawer's travel grows with the depth of the furniture it slides in, which the cloud does
+show. So the model also keeps, per category, the median over the training split's prismatic
+parts of range / extent: the extent is that of the sample's static points along the part's
+axis (:func:`extent_along`). ``vote.prismatic_range = "extent"`` (README.md "Prismatic range
+from the object's extent") takes a prismatic part's range as that ratio times the extent of
+the cloud's static points along the predicted axis (:meth:`JointRanges.prismatic_range`).
 """
 
 from __future__ import annotations
@@ -20,19 +27,39 @@ from cartbench.errors import CartbenchError
 
 #: The data files' ``joint_type`` codes (``cartbench/data/README.md``).
 JOINT_CODES = {0: "revolute", 1: "prismatic"}
+#: The percentiles of the projections whose gap is an extent: the 5 % at either end are left
+#: out, so a few stray points (a handle, a mislabelled point) do not set it.
+EXTENT_PERCENTILES = (5.0, 95.0)
+#: Fewer static points than this have no extent (the category's range is taken instead).
+MIN_EXTENT_POINTS = 16
+
+
+def extent_along(points: np.ndarray, axis: np.ndarray) -> float | None:
+    """The extent of ``points`` (M, 3) along the unit vector ``axis`` (3,), in their unit
+    (D): the gap between the :data:`EXTENT_PERCENTILES` of their projections. None with
+    fewer than :data:`MIN_EXTENT_POINTS` points or a gap that is not positive."""
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(points) < MIN_EXTENT_POINTS:
+        return None
+    lo, hi = np.percentile(points @ np.asarray(axis, np.float64), EXTENT_PERCENTILES)
+    gap = float(hi - lo)
+    return gap if gap > 0 else None
 
 
 @dataclass(frozen=True)
 class JointRanges:
     """Median range per ``"category/joint_type"`` key and per joint type (all categories).
 
-    ``by_category`` and ``overall`` map to radians (revolute) or D (prismatic), > 0."""
+    ``by_category`` and ``overall`` map to radians (revolute) or D (prismatic), > 0.
+    ``extent_ratio`` maps a category, and ``"*"`` all categories, to the median prismatic
+    range / static extent (dimensionless, > 0); empty in files that predate it."""
 
     by_category: dict[str, float] = field(default_factory=dict)
     overall: dict[str, float] = field(default_factory=dict)
+    extent_ratio: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("by_category", "overall"):
+        for name in ("by_category", "overall", "extent_ratio"):
             for key, value in getattr(self, name).items():
                 if not (np.isfinite(value) and value > 0):
                     raise ValueError(f"expected a positive joint range for {name}[{key!r}], "
@@ -48,13 +75,30 @@ class JointRanges:
         raise CartbenchError(f"the training split had no {joint_type} part, so there is no "
                              f"range for a {joint_type} joint of category {category!r}")
 
+    def prismatic_range(self, category: str | None, static_points: np.ndarray,
+                        axis: np.ndarray) -> float:
+        """A prismatic part's range (D) from the extent of the cloud's ``static_points``
+        (M, 3) along its unit ``axis`` (3,), both in one frame, times the category's ratio
+        (all categories' for one the split lacks); the category's median range where the
+        points have no extent (:func:`extent_along`)."""
+        ratio = self.extent_ratio.get(str(category), self.extent_ratio.get("*"))
+        if ratio is None:
+            raise CartbenchError("vote.prismatic_range 'extent' needs the training split's "
+                                 "range / extent ratios, which these joint ranges do not "
+                                 "carry (saved before they were stored); set "
+                                 "vote.prismatic_range to 'category', or retrain")
+        extent = extent_along(static_points, axis)
+        return self.range_of(category, "prismatic") if extent is None else ratio * extent
+
     def to_dict(self) -> dict:
-        return {"by_category": dict(self.by_category), "overall": dict(self.overall)}
+        return {"by_category": dict(self.by_category), "overall": dict(self.overall),
+                "extent_ratio": dict(self.extent_ratio)}
 
     @classmethod
     def from_dict(cls, d: dict) -> JointRanges:
         return cls({str(k): float(v) for k, v in d["by_category"].items()},
-                   {str(k): float(v) for k, v in d["overall"].items()})
+                   {str(k): float(v) for k, v in d["overall"].items()},
+                   {str(k): float(v) for k, v in d.get("extent_ratio", {}).items()})
 
     @classmethod
     def from_split(cls, path: str | os.PathLike) -> JointRanges:
@@ -73,7 +117,29 @@ class JointRanges:
         keys = np.array([f"{c}/{k}" for c, k in zip(cats, kinds, strict=True)], dtype=object)
         by_category = {str(k): float(np.median(span[keys == k])) for k in sorted(set(keys))}
         overall = {str(k): float(np.median(span[kinds == k])) for k in sorted(set(kinds))}
-        return cls(by_category, overall)
+        return cls(by_category, overall, extent_ratios(path, parts, cats, span))
 
 
-__all__ = ["JOINT_CODES", "JointRanges"]
+def extent_ratios(path: str | os.PathLike, parts: dict[str, np.ndarray], cats: np.ndarray,
+                  span: np.ndarray) -> dict[str, float]:
+    """Per category of ``cats`` (one per part row) and ``"*"``: the median range / static
+    extent over the prismatic parts of the split file ``path`` (whose ``parts`` table and
+    ranges ``span`` are given) that have an extent."""
+    rows = np.flatnonzero(np.asarray(parts["joint_type"]) == 1)
+    if len(rows) == 0:
+        return {}
+    sample_rows = np.asarray(parts["sample_row"])[rows]
+    with open_split(path) as f:
+        points, movable = f.array("points"), f.array("point_movable")
+    ratios: dict[str, list[float]] = {}
+    for i, r in zip(rows, sample_rows, strict=True):
+        extent = extent_along(points[r][movable[r] == 0], parts["axis"][i])
+        if extent is not None:
+            ratios.setdefault(str(cats[i]), []).append(float(span[i]) / extent)
+    out = {k: float(np.median(v)) for k, v in sorted(ratios.items())}
+    if ratios:
+        out["*"] = float(np.median([x for v in ratios.values() for x in v]))
+    return out
+
+
+__all__ = ["EXTENT_PERCENTILES", "JOINT_CODES", "JointRanges", "extent_along", "extent_ratios"]

@@ -31,7 +31,7 @@ from torch import nn
 
 from baselines.cart.config import ArtNetConfig
 from baselines.common.normals import NORMAL_CHANNELS, cloud_normals, normal_features
-from baselines.common.pointnet2 import PointNet2Seg, SALevel
+from baselines.common.pointnet2 import Grouping, PointNet2Seg, SALevel
 
 
 @dataclass
@@ -64,18 +64,21 @@ class ArtNet(nn.Module):
         self.motion_head = _head(c, w, 1)
 
     def point_features(self, points: torch.Tensor, part_mask: torch.Tensor | None = None,
-                       normals: torch.Tensor | None = None) -> torch.Tensor:
+                       normals: torch.Tensor | None = None,
+                       grouping: Grouping | None = None) -> torch.Tensor:
         """PointNet++ features of clouds (B, N, 3): (B, N, F), or with ``cfg.part_input``
         (B, C, N, F), one pass per command over its input plus its part mask ``part_mask``
         (B, C, N). With ``cfg.normal_input`` the input holds the normals' features, from
-        ``normals`` (B, N, 3) if given, else estimated from ``points``."""
+        ``normals`` (B, N, 3) if given, else estimated from ``points``. ``grouping``: the
+        backbone's neighbourhoods of these clouds (``PointNet2Seg.grouping``, e.g. cached
+        in training), computed when None."""
         feats = points
         if self.cfg.normal_input:
             if normals is None:
                 normals = cloud_normals(points, self.cfg.normal_neighbours)
             feats = torch.cat([points, normal_features(normals)], dim=-1)
         if not self.cfg.part_input:
-            return self.backbone(points, feats)
+            return self.backbone(points, feats, grouping)
         if part_mask is None:
             raise ValueError("this Art-Net reads the commanded part's mask (artnet.part_input); "
                              "expected part_mask (B, C, N), got None")
@@ -83,7 +86,8 @@ class ArtNet(nn.Module):
         xyz = points.unsqueeze(1).expand(b, c, n, 3).reshape(b * c, n, 3)
         per_cmd = feats.unsqueeze(1).expand(b, c, n, feats.shape[-1]).reshape(b * c, n, -1)
         feats = torch.cat([per_cmd, part_mask.reshape(b * c, n, 1).to(points.dtype)], dim=-1)
-        return self.backbone(xyz, feats).reshape(b, c, n, -1)
+        per_cmd_groups = None if grouping is None else grouping.repeat_rows(c)
+        return self.backbone(xyz, feats, per_cmd_groups).reshape(b, c, n, -1)
 
     def fuse(self, feats: torch.Tensor, target_node: torch.Tensor) -> torch.Tensor:
         """Fused features (B, C, N, F) for commands with nodes ``target_node`` (B, C), from
@@ -124,11 +128,12 @@ class ArtNet(nn.Module):
     def forward(self, points: torch.Tensor, target_node: torch.Tensor,
                 part_mask: torch.Tensor | None = None,
                 where: torch.Tensor | None = None,
-                normals: torch.Tensor | None = None) -> ArtOutput:
+                normals: torch.Tensor | None = None,
+                grouping: Grouping | None = None) -> ArtOutput:
         """Outputs at every point, or with ``where`` (B, C, N) only there (zero elsewhere;
         :meth:`decode_where`), as training does with the commanded parts' points; ``normals``
-        as :meth:`point_features`."""
-        feats = self.point_features(points, part_mask, normals)
+        and ``grouping`` as :meth:`point_features`."""
+        feats = self.point_features(points, part_mask, normals, grouping)
         if where is not None:
             return self.decode_where(feats, target_node, where)
         return self.decode(self.fuse(feats, target_node))

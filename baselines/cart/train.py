@@ -40,6 +40,7 @@ from baselines.cart.quarter import QuarterNet, category_codes, quarter_terms
 from baselines.cart.ranges import JointRanges
 from baselines.cart.segnet import SegNet
 from baselines.common.normals import cloud_normals
+from baselines.common.pointnet2 import Grouping, PointNet2Seg
 from baselines.common.schedule import cosine_lr, stage_progress
 from cartbench.data import open_split
 from cartbench.data.sample import Command
@@ -365,6 +366,25 @@ class NormalCache:
                                                      for r in batch["index"]])}
 
 
+class GroupingCache:
+    """Each training row's PointNet++ neighbourhoods (``PointNet2Seg.grouping``) in the
+    sample frame, computed the first time the row is drawn and kept: FPS, the ball queries and
+    the interpolation's nearest points depend on the points' relative positions only, which
+    the turns of :func:`turn` keep (the choices can differ from those of the turned cloud
+    only where distances tie to rounding)."""
+
+    def __init__(self, backbone: PointNet2Seg) -> None:
+        self.backbone, self.rows = backbone, {}
+
+    def __call__(self, batch: dict) -> Grouping:
+        """The stacked grouping of ``batch``'s rows, int64 indices."""
+        for i, row in enumerate(batch["index"]):
+            if int(row) not in self.rows:
+                self.rows[int(row)] = self.backbone.grouping(
+                    batch["points"][i:i + 1].cpu()).compact()
+        return Grouping.stack([self.rows[int(r)] for r in batch["index"]])
+
+
 def train_segnet(segnet: SegNet, ds: CartDataset, cfg: CartConfig, device: str = "cpu",
                  on_step: StepHook | None = None, progress: StageProgress | None = None
                  ) -> StageLog:
@@ -493,10 +513,12 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
     type_weights = (column_type_weights(ds.path, cfg.art_type_balance)
                     if cfg.art_type_balance > 0 else None)
     normals = NormalCache(cfg.artnet.normal_neighbours) if cfg.artnet.normal_input else None
+    groups = GroupingCache(artnet.backbone)
 
     def step(batch: dict) -> dict[str, torch.Tensor]:
         if normals is not None:
             batch = normals(batch)
+        grouping = groups(batch).to(device)
         part = command_part_masks(batch, labels).to(device)
         type_weight = (None if type_weights is None
                        else command_type_weights(batch, type_weights).to(device))
@@ -507,7 +529,7 @@ def train_artnet(artnet: ArtNet, ds: CartDataset, labels: dict[int, np.ndarray] 
         out = artnet(b["points"], b["command_target_node"],
                      part if cfg.artnet.part_input else None,
                      where=part & b["command_mask"].unsqueeze(-1),
-                     normals=b.get("point_normal"))
+                     normals=b.get("point_normal"), grouping=grouping)
         return art_loss(out, b["points"], part, b["command_mask"], b["command_joint_type"],
                         b["command_axis"], b["command_pivot"], b["command_motion"],
                         cfg.artnet.axis_loss, type_weight=type_weight)

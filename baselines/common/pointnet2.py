@@ -11,6 +11,10 @@
   about 3x faster than ``torch.cdist`` + ``topk`` at N = 2048, ``benchmarks/bench_knn.py``); on
   other devices ``cdist`` + ``topk``.
 - Feature propagation interpolates with inverse squared distance weights of the 3 nearest points.
+- What FPS, the ball queries and the interpolation pick (:class:`Grouping`) depends on the
+  points' relative positions only, so a training loop whose clouds only turn can compute it
+  once per cloud (:meth:`PointNet2Seg.grouping`) and pass it in: they are a fifth of an
+  Art-Net training step (``benchmarks/bench_grouping.py``).
 - Shared MLPs (:class:`PointMLP`) run channels-last as matrix products, not as 1x1
   convolutions: the same parameters, and on an idle 2-core CPU one default Art-Net training
   step (B = 8, N = 2048) fell from 360 to 319 ms (``benchmarks/bench_point_mlp.py``).
@@ -82,14 +86,77 @@ def ball_query(radius: float, nsample: int, xyz: torch.Tensor,
     return idx
 
 
+def three_nn(xyz_to: torch.Tensor, xyz_from: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Distances and indices (B, N, 3) of the 3 points of ``xyz_from`` (B, S, 3) nearest to
+    each of ``xyz_to`` (B, N, 3) (fewer when S < 3)."""
+    return knn(xyz_to, xyz_from, min(3, xyz_from.shape[1]))
+
+
+def interpolate(feats_from: torch.Tensor, dist: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """Features (B, N, C) from ``feats_from`` (B, S, C) at the neighbours ``idx`` (B, N, k),
+    weighted by their inverse squared distances ``dist`` (B, N, k)."""
+    w = 1.0 / (dist * dist + 1e-8)
+    w = w / w.sum(dim=-1, keepdim=True)
+    return (gather_points(feats_from, idx) * w.unsqueeze(-1)).sum(dim=2)
+
+
 def three_nn_interpolate(xyz_to: torch.Tensor, xyz_from: torch.Tensor,
                          feats_from: torch.Tensor) -> torch.Tensor:
     """Features at ``xyz_to`` (B, N, 3) from ``feats_from`` (B, S, C) at ``xyz_from`` (B, S, 3)."""
-    k = min(3, xyz_from.shape[1])
-    d, idx = knn(xyz_to, xyz_from, k)
-    w = 1.0 / (d * d + 1e-8)
-    w = w / w.sum(dim=-1, keepdim=True)
-    return (gather_points(feats_from, idx) * w.unsqueeze(-1)).sum(dim=2)
+    return interpolate(feats_from, *three_nn(xyz_to, xyz_from))
+
+
+@dataclass(frozen=True)
+class Grouping:
+    """The neighbourhoods a :class:`PointNet2Seg` uses for a batch of B clouds, level by level.
+
+    ``centres[l]``: FPS indices (B, S_l) into set abstraction l's input points, and
+    ``neighbours[l]``: ball-query indices (B, S_l, K_l) into them; both None for a global
+    level. ``interp[i]``: (distances (B, N, k) in the points' unit, indices (B, N, k)) of
+    propagation step i, None where its coarse level has one point. Indices may be stored in
+    any integer type (:meth:`compact`); :meth:`stack` gives them back as int64.
+    """
+
+    centres: tuple[torch.Tensor | None, ...]
+    neighbours: tuple[torch.Tensor | None, ...]
+    interp: tuple[tuple[torch.Tensor, torch.Tensor] | None, ...]
+
+    def _map(self, fn) -> Grouping:
+        return Grouping(tuple(None if t is None else fn(t) for t in self.centres),
+                        tuple(None if t is None else fn(t) for t in self.neighbours),
+                        tuple(None if t is None else (fn(t[0]), fn(t[1])) for t in self.interp))
+
+    def compact(self) -> Grouping:
+        """The same grouping with its indices as int32 (half the memory of int64)."""
+        return self._map(lambda t: t.to(torch.int32) if not t.is_floating_point() else t)
+
+    def to(self, device: str | torch.device) -> Grouping:
+        return self._map(lambda t: t.to(device))
+
+    def row(self, i: int) -> Grouping:
+        """Cloud ``i``'s grouping alone (a batch of one)."""
+        return self._map(lambda t: t[i:i + 1])
+
+    def repeat_rows(self, times: int) -> Grouping:
+        """Each cloud's grouping ``times`` times in a row (B * times clouds)."""
+        return self._map(lambda t: t.repeat_interleave(times, dim=0))
+
+    @staticmethod
+    def stack(rows: Sequence[Grouping]) -> Grouping:
+        """One grouping of the concatenated batches ``rows``, indices as int64."""
+        def cat(ts: list[torch.Tensor]) -> torch.Tensor:
+            out = torch.cat(ts)
+            return out if out.is_floating_point() else out.long()
+
+        first = rows[0]
+        return Grouping(
+            tuple(None if t is None else cat([r.centres[i] for r in rows])
+                  for i, t in enumerate(first.centres)),
+            tuple(None if t is None else cat([r.neighbours[i] for r in rows])
+                  for i, t in enumerate(first.neighbours)),
+            tuple(None if t is None else (cat([r.interp[i][0] for r in rows]),
+                                          cat([r.interp[i][1] for r in rows]))
+                  for i, t in enumerate(first.interp)))
 
 
 def _batch_norm(bn: nn.modules.batchnorm._BatchNorm, rows: torch.Tensor) -> torch.Tensor:
@@ -150,8 +217,18 @@ class SetAbstraction(nn.Module):
         self.mlp = PointMLP(c_in + 3, mlp, dims=2)
         self.out_channels = mlp[-1]
 
-    def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None
+    def group(self, xyz: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """FPS indices (B, S) of the centres and ball-query indices (B, S, K) of their
+        neighbours in ``xyz`` (B, N, 3); for a level with centres only."""
+        centre_idx = farthest_point_sample(xyz, self.npoint)
+        centres = gather_points(xyz, centre_idx)
+        return centre_idx, ball_query(self.radius, self.nsample, xyz, centres)
+
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None,
+                centre_idx: torch.Tensor | None = None, idx: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Centres (B, S, 3) and their features (B, S, C); ``centre_idx`` and ``idx`` as
+        :meth:`group` returns them, computed here when None."""
         b = xyz.shape[0]
         if self.npoint is None:
             centres = xyz.new_zeros((b, 1, 3))
@@ -159,8 +236,9 @@ class SetAbstraction(nn.Module):
             grouped = grouped_xyz if feats is None else torch.cat(
                 [grouped_xyz, feats.unsqueeze(1)], dim=-1)
         else:
-            centres = gather_points(xyz, farthest_point_sample(xyz, self.npoint))
-            idx = ball_query(self.radius, self.nsample, xyz, centres)
+            if centre_idx is None or idx is None:
+                centre_idx, idx = self.group(xyz)
+            centres = gather_points(xyz, centre_idx)
             grouped_xyz = gather_points(xyz, idx) - centres.unsqueeze(2)
             grouped = grouped_xyz if feats is None else torch.cat(
                 [grouped_xyz, gather_points(feats, idx)], dim=-1)
@@ -176,11 +254,13 @@ class FeaturePropagation(nn.Module):
         self.out_channels = mlp[-1]
 
     def forward(self, xyz_fine: torch.Tensor, xyz_coarse: torch.Tensor, fine: torch.Tensor | None,
-                coarse: torch.Tensor) -> torch.Tensor:
+                coarse: torch.Tensor,
+                nearest: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        """``nearest``: :func:`three_nn` of the fine and coarse points, computed when None."""
         if xyz_coarse.shape[1] == 1:
             up = coarse.expand(-1, xyz_fine.shape[1], -1)
         else:
-            up = three_nn_interpolate(xyz_fine, xyz_coarse, coarse)
+            up = interpolate(coarse, *(nearest or three_nn(xyz_fine, xyz_coarse)))
         x = up if fine is None else torch.cat([fine, up], dim=-1)
         return self.mlp(x)
 
@@ -232,16 +312,46 @@ class PointNet2Seg(nn.Module):
             c = m.out_channels
         self.out_channels = c
 
-    def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None = None) -> torch.Tensor:
+    def grouping(self, xyz: torch.Tensor) -> Grouping:
+        """The neighbourhoods of the clouds ``xyz`` (B, N, 3) at every level (no features:
+        FPS, ball queries and nearest neighbours only)."""
+        with torch.no_grad():
+            xyzs, centres, neighbours = [xyz], [], []
+            for sa in self.sa:
+                if sa.npoint is None:
+                    centres.append(None)
+                    neighbours.append(None)
+                    xyzs.append(xyz.new_zeros((xyz.shape[0], 1, 3)))
+                    continue
+                centre_idx, idx = sa.group(xyzs[-1])
+                centres.append(centre_idx)
+                neighbours.append(idx)
+                xyzs.append(gather_points(xyzs[-1], centre_idx))
+            interp = []
+            for i in range(len(self.fp)):
+                lvl = len(self.sa) - 1 - i
+                coarse = xyzs[lvl + 1]
+                interp.append(None if coarse.shape[1] == 1 else three_nn(xyzs[lvl], coarse))
+        return Grouping(tuple(centres), tuple(neighbours), tuple(interp))
+
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None = None,
+                grouping: Grouping | None = None) -> torch.Tensor:
+        """Per-point features of ``xyz`` (B, N, 3) with input features ``feats`` (B, N,
+        ``c_in``); ``grouping`` (:meth:`grouping` of these clouds or of the same clouds
+        turned or moved rigidly) or None to compute it level by level."""
         if (feats is None) != (self.c_in == 0):
             raise ValueError(f"expected {self.c_in} input feature channels")
+        g = grouping
         xyzs, fs = [xyz], [feats]
-        for sa in self.sa:
-            x, f = sa(xyzs[-1], fs[-1])
+        for level, sa in enumerate(self.sa):
+            if g is None:
+                x, f = sa(xyzs[-1], fs[-1])
+            else:
+                x, f = sa(xyzs[-1], fs[-1], g.centres[level], g.neighbours[level])
             xyzs.append(x)
             fs.append(f)
         f = fs[-1]
         for i, fp in enumerate(self.fp):
             lvl = len(self.sa) - 1 - i
-            f = fp(xyzs[lvl], xyzs[lvl + 1], fs[lvl], f)
+            f = fp(xyzs[lvl], xyzs[lvl + 1], fs[lvl], f, None if g is None else g.interp[i])
         return f

@@ -7,6 +7,7 @@ import shutil
 
 import numpy as np
 import pytest
+import torch
 
 from cartbench.cli.main import main
 from cartbench.errors import CartbenchError
@@ -235,3 +236,23 @@ def test_predict_time_overrides_change_inference_settings_only(trained, tiny_spl
         predict("cart-no-ttsa", tiny_split["test_public"], tmp_path / "bad.h5",
                 checkpoint=trained, config={"overrides": {"artnet.head_width": 7}},
                 progress=False)
+
+
+def test_a_device_move_keeps_the_trained_front_classifier():
+    from baselines.cart.config import recipe
+    from baselines.cart.infer import CartModel
+
+    torch.manual_seed(0)
+    method = get_method("cart")()
+    method.model = CartModel(recipe("default"), K=3)
+    assert method.model.quarter is not None
+    before = {k: v.clone() for k, v in method.model.quarter.state_dict().items()}
+    method.model.device = "another device"  # as a model loaded for another device would be
+    pts = np.zeros((16, 3), np.float32)
+    sample = InputSample("s/0/000000", "cabinet", pts,
+                         (InputCommand(0, pts[0], 1, 0.25),), K=3, row=0, seed=0)
+    moved = method._ready_model(sample)
+    after = moved.quarter.state_dict()
+    assert before.keys() == after.keys()
+    assert all(torch.equal(before[k], after[k]) for k in before)
+    assert not moved.quarter.training

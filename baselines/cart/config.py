@@ -17,6 +17,7 @@ AXIS_LOSSES = ("signed", "sign_agnostic", "upward")
 #: How the per-point axes of a part are voted into one (see :class:`VoteConfig`).
 AXIS_VOTES = ("mean", "principal")
 PRISMATIC_RANGES = ("category", "extent")
+REVOLUTE_STATES = ("segnet", "plane")
 #: How the per-point motions of a part are voted (see :class:`VoteConfig`).
 MOTION_VOTES = ("mean", "median")
 #: How the two training stages are scheduled (see :class:`CartConfig`).
@@ -164,6 +165,14 @@ class VoteConfig:
     what older checkpoints mean) or, ``"extent"`` (README.md "Prismatic range from the
     object's extent"), the training split's range / extent ratio times the extent of the
     cloud's static points along the predicted axis (``ranges.JointRanges.prismatic_range``).
+    ``revolute_state``: a revolute part's ``s`` is Seg-Net's (``"segnet"``, what older
+    checkpoints mean) or, ``"plane"`` (README.md "Revolute state from the part's plane"), the
+    angle its points' principal direction has turned from its category's reference axis in
+    Art-Net's frame over ``R`` (``plane_state.py``), blended in with ``plane_state_weight``
+    instead of ``state_weight_revolute`` (in [0, 1]); Seg-Net's state with
+    ``state_weight_revolute`` where the category has no reference, or where ``plane_flatness``
+    > 0 and the part is less flat (or straight) than that many times the 95th percentile of
+    its category's training parts (``plane_state.flatness``; 0 = every part).
 
     ``hinge_split`` (D; 0 = off, the paper's and what older checkpoints mean): a revolute
     part whose points' predicted hinge lines fall in two groups more than this far apart is
@@ -173,13 +182,21 @@ class VoteConfig:
     state_weight_revolute: float = 0.0
     state_weight_prismatic: float = 0.0
     prismatic_range: str = "category"
+    revolute_state: str = "segnet"
+    plane_state_weight: float = 0.0
+    plane_flatness: float = 0.0
     hinge_split: float = 0.0
 
     def state_weight(self, revolute: bool) -> float:
         return float(self.state_weight_revolute if revolute else self.state_weight_prismatic)
 
+    def blends(self, revolute: bool) -> bool:
+        """Whether a part of this joint type may take a blended motion at all."""
+        plane = revolute and self.revolute_state == "plane" and self.plane_state_weight > 0
+        return self.state_weight(revolute) > 0 or plane
+
     def __post_init__(self) -> None:
-        for name in ("state_weight_revolute", "state_weight_prismatic"):
+        for name in ("state_weight_revolute", "state_weight_prismatic", "plane_state_weight"):
             w = getattr(self, name)
             if not 0.0 <= float(w) <= 1.0:
                 raise ValueError(f"vote.{name} must be in [0, 1], got {w!r}")
@@ -189,6 +206,12 @@ class VoteConfig:
         if self.prismatic_range not in PRISMATIC_RANGES:
             raise ValueError(f"vote.prismatic_range must be one of {', '.join(PRISMATIC_RANGES)}"
                              f", got {self.prismatic_range!r}")
+        if not float(self.plane_flatness) >= 0.0:
+            raise ValueError(f"vote.plane_flatness must be >= 0 (0 = every part), got "
+                             f"{self.plane_flatness!r}")
+        if self.revolute_state not in REVOLUTE_STATES:
+            raise ValueError(f"vote.revolute_state must be one of {', '.join(REVOLUTE_STATES)}"
+                             f", got {self.revolute_state!r}")
         if self.axis not in AXIS_VOTES:
             raise ValueError(f"vote.axis must be one of {', '.join(AXIS_VOTES)}, "
                              f"got {self.axis!r}")
@@ -398,7 +421,9 @@ class CartConfig:
             raise ValueError("yaw_refine.method 'quarter' needs the front classifier: "
                              "canonical_yaw true and quarter_train.steps > 0 (a checkpoint "
                              "trained without it can use 'planes' or 'none')")
-        blends_state = self.vote.state_weight(True) > 0 or self.vote.state_weight(False) > 0
+        blends_state = (self.vote.state_weight(True) > 0 or self.vote.state_weight(False) > 0
+                        or (self.vote.revolute_state == "plane"
+                            and self.vote.plane_state_weight > 0))
         if blends_state and self.artnet.axis_loss != "signed":
             raise ValueError(f"vote.state_weight_* > 0 needs artnet.axis_loss 'signed' (an axis "
                              f"that points the way the part opens), got "
@@ -508,15 +533,17 @@ def _default() -> CartConfig:
     # agrees with Seg-Net's yaw (fifteenth session, "Measured: the turn direction that agrees
     # with Seg-Net"), and the longer plan and the command thresholds (sixteenth session,
     # "Measured: a longer plan, and a command point read as static"). Art-Net reads PCA normals
-    # since the twenty-first session ("Measured: normals as network input"); a prismatic range
-    # comes from the object's extent, blended at 0.75, since the twenty-second (validation:
-    # "Measured: prismatic range from the object's extent").
+    # since the twenty-first session ("Measured: normals as network input"). Since the
+    # twenty-second a prismatic range comes from the object's extent, blended at 0.75, and a
+    # revolute state from the part's plane where the part is flat (straight) enough, taken
+    # alone (validation: "Measured: states and ranges from the geometry").
     return CartConfig(
         artnet=ArtNetConfig(normal_input=True),
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
                               views=4, command_thresholds=(0.4, 0.3, 0.2, 0.1)),
         vote=VoteConfig(motion="median", state_weight_revolute=0.2, state_weight_prismatic=0.75,
-                        prismatic_range="extent", hinge_split=0.45),
+                        prismatic_range="extent", revolute_state="plane",
+                        plane_state_weight=1.0, plane_flatness=2.0, hinge_split=0.45),
         seg_train=StageConfig(steps=6000, batch_size=8, lr=2e-3, max_minutes=24.5),
         art_train=StageConfig(steps=5000, batch_size=8, lr=1e-3, max_minutes=28.5),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),

@@ -261,6 +261,28 @@ class CartModel:
             return self.joint_ranges.prismatic_range(category, static_points, axis)
         return self.joint_ranges.range_of(category, "revolute" if revolute else "prismatic")
 
+    def part_state(self, clusters: Clusters, part_index: np.ndarray, points: np.ndarray,
+                   revolute: bool, category: str | None, joint_range: float
+                   ) -> tuple[float, float]:
+        """The state of the part ``part_index`` of the cloud ``points`` (N, 3, Art-Net's
+        frame) that the motion blend reads, and its weight there: Seg-Net's state (the
+        median over its points) with ``vote.state_weight(revolute)``, or for a revolute part
+        with ``vote.revolute_state == "plane"`` the one its points' orientation gives over
+        ``joint_range`` (rad), with ``vote.plane_state_weight``, where its category has a
+        reference (``plane_state.py``)."""
+        vote_cfg = self.cfg.vote
+        if revolute and vote_cfg.revolute_state == "plane":
+            if self.joint_ranges.planes is None:
+                raise CartbenchError("vote.revolute_state 'plane' needs the training split's "
+                                     "plane references, which this checkpoint does not carry "
+                                     "(saved before they were stored); set "
+                                     "vote.revolute_state to 'segnet', or retrain")
+            state = self.joint_ranges.planes.state(category, points[part_index], joint_range,
+                                                   vote_cfg.plane_flatness)
+            if state is not None:
+                return state, float(vote_cfg.plane_state_weight)
+        return clusters.state_of(part_index), vote_cfg.state_weight(revolute)
+
     def hinge_part(self, out: ArtOutput, c: int, part_index: np.ndarray, pts: torch.Tensor,
                    command_point: int) -> np.ndarray:
         """The points of ``part_index`` that share the command point's hinge, by Art-Net's
@@ -324,14 +346,16 @@ class CartModel:
                     revolute, axis, pivot, motion, signs = vote_part(c, idx)
             parts.append(PartJoint(idx, revolute, axis, pivot if revolute else axis * 0,
                                    k / (self.K - 1), signs, self.cfg.vote.motion))
-            weight = self.cfg.vote.state_weight(revolute)
-            if weight > 0:
+            if self.cfg.vote.blends(revolute):
                 # Both in Art-Net's frame; the extent does not depend on the frame's yaw.
+                pts_np_art = pts.cpu().numpy()
                 joint_range = self.joint_range(category, revolute,
-                                               pts.cpu().numpy()[clusters.labels == 0],
+                                               pts_np_art[clusters.labels == 0],
                                                axis.cpu().numpy())
-                motion = blended_motion(float(motion), clusters.state_of(idx_np),
-                                        k / (self.K - 1), joint_range, weight)
+                state, weight = self.part_state(clusters, idx_np, pts_np_art, revolute,
+                                                category, joint_range)
+                motion = blended_motion(float(motion), state, k / (self.K - 1), joint_range,
+                                        weight)
             out_axis = self.from_art_frame(axis, yaw)
             out_pivot = None if pivot is None else self.from_art_frame(pivot, yaw)
             answers.append(CommandAnswer(

@@ -199,9 +199,12 @@ class CartMethod(Predictor):
                 f"sample {sample.sample_id!r}: the data has K = {sample.K} state nodes, but this "
                 f"Cart model was trained for K = {self.model.K}; train one on K = {sample.K} data")
         if self.model.device != self.device:
-            self.model = CartModel(self.model.cfg, self.model.K, self.model.segnet.to(self.device),
-                                   self.model.artnet.to(self.device), device=self.device,
-                                   joint_ranges=self.model.joint_ranges)
+            moved = CartModel(self.model.cfg, self.model.K, self.model.segnet.to(self.device),
+                              self.model.artnet.to(self.device), device=self.device,
+                              joint_ranges=self.model.joint_ranges)
+            if self.model.quarter is not None:  # the trained front classifier, not a new one
+                moved.quarter = self.model.quarter.to(self.device)
+            self.model = moved.eval()
         return self.model
 
     def predict(self, sample: InputSample) -> SamplePredictionOut:

@@ -13,6 +13,8 @@ parts of range / extent: the extent is that of the sample's static points along 
 axis (:func:`extent_along`). ``vote.prismatic_range = "extent"`` (README.md "Prismatic range
 from the object's extent") takes a prismatic part's range as that ratio times the extent of
 the cloud's static points along the predicted axis (:meth:`JointRanges.prismatic_range`).
+It keeps as well each category's reference direction for a revolute part's state from its
+points' orientation (``plane_state.py``, ``vote.revolute_state = "plane"``).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from baselines.cart.plane_state import PlaneReferences
 from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 
@@ -52,11 +55,14 @@ class JointRanges:
 
     ``by_category`` and ``overall`` map to radians (revolute) or D (prismatic), > 0.
     ``extent_ratio`` maps a category, and ``"*"`` all categories, to the median prismatic
-    range / static extent (dimensionless, > 0); empty in files that predate it."""
+    range / static extent (dimensionless, > 0), empty in files that predate it; ``planes``,
+    the categories' references for a revolute state from the part's orientation, None in
+    files that predate them."""
 
     by_category: dict[str, float] = field(default_factory=dict)
     overall: dict[str, float] = field(default_factory=dict)
     extent_ratio: dict[str, float] = field(default_factory=dict)
+    planes: PlaneReferences | None = None
 
     def __post_init__(self) -> None:
         for name in ("by_category", "overall", "extent_ratio"):
@@ -92,13 +98,15 @@ class JointRanges:
 
     def to_dict(self) -> dict:
         return {"by_category": dict(self.by_category), "overall": dict(self.overall),
-                "extent_ratio": dict(self.extent_ratio)}
+                "extent_ratio": dict(self.extent_ratio),
+                **({} if self.planes is None else {"planes": self.planes.to_dict()})}
 
     @classmethod
     def from_dict(cls, d: dict) -> JointRanges:
         return cls({str(k): float(v) for k, v in d["by_category"].items()},
                    {str(k): float(v) for k, v in d["overall"].items()},
-                   {str(k): float(v) for k, v in d.get("extent_ratio", {}).items()})
+                   {str(k): float(v) for k, v in d.get("extent_ratio", {}).items()},
+                   None if d.get("planes") is None else PlaneReferences.from_dict(d["planes"]))
 
     @classmethod
     def from_split(cls, path: str | os.PathLike) -> JointRanges:
@@ -117,7 +125,8 @@ class JointRanges:
         keys = np.array([f"{c}/{k}" for c, k in zip(cats, kinds, strict=True)], dtype=object)
         by_category = {str(k): float(np.median(span[keys == k])) for k in sorted(set(keys))}
         overall = {str(k): float(np.median(span[kinds == k])) for k in sorted(set(kinds))}
-        return cls(by_category, overall, extent_ratios(path, parts, cats, span))
+        return cls(by_category, overall, extent_ratios(path, parts, cats, span),
+                   PlaneReferences.from_split(path))
 
 
 def extent_ratios(path: str | os.PathLike, parts: dict[str, np.ndarray], cats: np.ndarray,

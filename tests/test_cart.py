@@ -519,6 +519,7 @@ def test_config_round_trip_and_overrides():
     legacy = cfg.to_dict()
     del legacy["ttsa"]["method"]  # a configuration stored before ttsa.method existed
     del legacy["vote"]["state_weight_revolute"], legacy["vote"]["state_weight_prismatic"]
+    del legacy["vote"]["plane_state_weight"]
     assert CartConfig.from_dict(legacy).ttsa.method == "adam"
     del legacy["cluster"]["absorb_radius"]  # stored before cluster.absorb_radius existed
     assert CartConfig.from_dict(legacy).cluster.absorb_radius == 0.0

@@ -109,6 +109,7 @@ def test_state_weight_settings_are_checked_and_default_to_the_paper():
     assert recipe("paper").vote.state_weight(True) == recipe("tiny").vote.state_weight(False) == 0
     legacy = cfg.to_dict()
     del legacy["vote"]["state_weight_revolute"], legacy["vote"]["state_weight_prismatic"]
+    del legacy["vote"]["plane_state_weight"]
     old = CartConfig.from_dict(legacy)  # a cart.pt saved before the fields
     assert old.vote.state_weight(True) == old.vote.state_weight(False) == 0.0
     with pytest.raises(CartbenchError, match=r"vote.state_weight_prismatic must be in \[0, 1\]"):
@@ -117,11 +118,17 @@ def test_state_weight_settings_are_checked_and_default_to_the_paper():
         cfg.with_overrides({"artnet.axis_loss": "sign_agnostic"})
     with pytest.raises(CartbenchError, match="needs ttsa.method 'search' or 'sign'"):
         cfg.with_overrides({"ttsa.method": "adam"})
-    only_prismatic = cfg.with_overrides({"vote.state_weight_revolute": 0.0})
+    only_prismatic = cfg.with_overrides({"vote.state_weight_revolute": 0.0,
+                                         "vote.plane_state_weight": 0.0})
     with pytest.raises(CartbenchError, match="needs ttsa.method 'search' or 'sign'"):
         only_prismatic.with_overrides({"ttsa.method": "adam"})
     assert cfg.with_overrides({"ttsa.method": "adam", "vote.state_weight_revolute": 0.0,
-                               "vote.state_weight_prismatic": 0.0}).ttsa.method == "adam"
+                               "vote.state_weight_prismatic": 0.0,
+                               "vote.plane_state_weight": 0.0}).ttsa.method == "adam"
+    only_plane = cfg.with_overrides({"vote.state_weight_revolute": 0.0,
+                                     "vote.state_weight_prismatic": 0.0})
+    with pytest.raises(CartbenchError, match="plane_state_weight"):
+        only_plane.with_overrides({"ttsa.method": "adam"})
 
 
 def test_weights_file_carries_the_joint_ranges(tmp_path):

@@ -421,15 +421,15 @@ class CartConfig:
             raise ValueError("yaw_refine.method 'quarter' needs the front classifier: "
                              "canonical_yaw true and quarter_train.steps > 0 (a checkpoint "
                              "trained without it can use 'planes' or 'none')")
-        blends_state = (self.vote.state_weight(True) > 0 or self.vote.state_weight(False) > 0
-                        or (self.vote.revolute_state == "plane"
-                            and self.vote.plane_state_weight > 0))
+        blends_state = self.vote.blends(True) or self.vote.blends(False)
         if blends_state and self.artnet.axis_loss != "signed":
-            raise ValueError(f"vote.state_weight_* > 0 needs artnet.axis_loss 'signed' (an axis "
+            raise ValueError(f"vote.state_weight_* (or plane_state_weight) > 0 needs "
+                             f"artnet.axis_loss 'signed' (an axis "
                              f"that points the way the part opens), got "
                              f"{self.artnet.axis_loss!r}")
         if blends_state and self.ttsa.method == "adam":
-            raise ValueError("vote.state_weight_* > 0 needs ttsa.method 'search' or 'sign' (the "
+            raise ValueError("vote.state_weight_* (or plane_state_weight) > 0 needs ttsa.method "
+                             "'search' or 'sign' (the "
                              "'adam' method re-votes the motion head, which drops the blend)")
         if not 0.0 <= float(self.seg_articulation_prob) <= 1.0:
             raise ValueError(f"seg_articulation_prob must be in [0, 1], got "

@@ -19,6 +19,7 @@ from baselines.cart.plane_state import (
     fit_reference,
     flatness,
     principal_direction,
+    ranges_allow_a_reference,
     turned_angle,
 )
 from baselines.cart.ranges import JointRanges
@@ -120,6 +121,14 @@ def test_references_state_and_round_trip():
     legacy = JointRanges.from_dict({"by_category": {"cabinet/revolute": 1.5},
                                     "overall": {"revolute": 1.5}})
     assert legacy.planes is None
+
+
+def test_which_ranges_allow_a_reference():
+    assert ranges_allow_a_reference([math.pi / 2] * 3)
+    assert ranges_allow_a_reference([1.0, 1.04, 1.02])  # a 4 % spread
+    assert not ranges_allow_a_reference([1.0, 1.2])  # the stapler's kind of spread
+    assert not ranges_allow_a_reference([2.0, 2.0])  # over 90 degrees: theta is ambiguous
+    assert not ranges_allow_a_reference([])
 
 
 def test_references_from_a_split(tiny_split, tmp_path):

@@ -50,9 +50,14 @@ def test_grouping_of_a_turned_cloud_serves_the_turned_cloud():
                                                               strict=True))
     torch.testing.assert_close(net(turned, turned, g), net(turned, turned), rtol=1e-4,
                                atol=1e-5)
-    # another cloud's grouping gives other features
+    # another cloud's grouping gives other features, in the set abstractions and in the
+    # propagation alike
     other = net.grouping(torch.rand(2, 256, 3))
     assert not torch.allclose(net(turned, turned, other), net(turned, turned), atol=1e-3)
+    other_sa = Grouping(other.centres, other.neighbours, g.interp)
+    other_fp = Grouping(g.centres, g.neighbours, other.interp)
+    for mixed in (other_sa, other_fp):
+        assert not torch.allclose(net(turned, turned, mixed), net(turned, turned), atol=1e-3)
 
 
 def test_part_input_repeats_the_grouping_per_command():

@@ -75,3 +75,24 @@ def _one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture
+def first_test_command(tiny_split):
+    """The tiny split's first test sample and its first command to node 2, as ``predict``
+    takes it: ``(sample, [(point_index, 2)])``."""
+    from cartbench.data import open_split
+
+    with open_split(tiny_split["test"]) as f:
+        s = f.sample(0)
+    return s, [(s.commands[0].point_index, 2)]
+
+
+@pytest.fixture
+def same_networks():
+    """Give a Cart model the networks of another: ``same_networks(dst, src)``."""
+    def copy(dst, src) -> None:
+        dst.artnet.load_state_dict(src.artnet.state_dict())
+        dst.segnet.load_state_dict(src.segnet.state_dict())
+
+    return copy

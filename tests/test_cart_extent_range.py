@@ -87,16 +87,14 @@ def _prismatic_models(ranges: JointRanges, mode: str) -> CartModel:
     return model.eval()
 
 
-def test_predict_takes_the_prismatic_range_from_the_static_extent(tiny_split):
+def test_predict_takes_the_prismatic_range_from_the_static_extent(first_test_command,
+                                                                  same_networks):
     ranges = JointRanges({"cabinet/prismatic": 0.3, "storage/prismatic": 0.5},
                          {"revolute": 2.0, "prismatic": 0.1}, {"cabinet": 2.0, "storage": 3.0})
     by_extent = _prismatic_models(ranges, "extent")
     by_category = _prismatic_models(ranges, "category")
-    by_category.artnet.load_state_dict(by_extent.artnet.state_dict())
-    by_category.segnet.load_state_dict(by_extent.segnet.state_dict())
-    with open_split(tiny_split["test"]) as f:
-        s = f.sample(0)
-    cmd = [(s.commands[0].point_index, 2)]
+    same_networks(by_category, by_extent)
+    s, cmd = first_test_command
     a = by_extent.predict(s.points, cmd, ttsa=False, category=s.category).commands[0]
     b = by_category.predict(s.points, cmd, ttsa=False, category=s.category).commands[0]
     assert a.joint_type == b.joint_type == "prismatic"

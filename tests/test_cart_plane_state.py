@@ -191,18 +191,15 @@ def _revolute_model(ranges: JointRanges | None, state: str) -> CartModel:
     return model.eval()
 
 
-def test_predict_reads_the_revolute_state_from_the_part_plane(tiny_split):
+def test_predict_reads_the_revolute_state_from_the_part_plane(first_test_command, same_networks):
     refs = PlaneReferences({"cabinet": PlaneReference("normal", 0, 0.4),
                             "storage": PlaneReference("long", 1, 0.4)})
     ranges = JointRanges({"cabinet/revolute": 1.2, "storage/revolute": 0.9},
                          {"revolute": 1.0, "prismatic": 0.1}, {}, refs)
     plane = _revolute_model(ranges, "plane")
     segnet = _revolute_model(ranges, "segnet")
-    segnet.artnet.load_state_dict(plane.artnet.state_dict())
-    segnet.segnet.load_state_dict(plane.segnet.state_dict())
-    with open_split(tiny_split["test"]) as f:
-        s = f.sample(0)
-    cmd = [(s.commands[0].point_index, 2)]
+    same_networks(segnet, plane)
+    s, cmd = first_test_command
     ans = plane.predict(s.points, cmd, ttsa=False, category=s.category)
     a = ans.commands[0]
     b = segnet.predict(s.points, cmd, ttsa=False, category=s.category).commands[0]

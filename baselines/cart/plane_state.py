@@ -51,31 +51,35 @@ MIN_PLANE_POINTS = 16
 MAX_RANGE_SPREAD = 0.05
 
 
-def principal_direction(points: np.ndarray, direction: str) -> np.ndarray | None:
-    """The unit principal direction (3,) of ``points`` (M, 3): ``"normal"``, that of the
-    smallest variance, or ``"long"``, that of the largest (sign arbitrary). None with fewer
-    than :data:`MIN_PLANE_POINTS` points."""
+def _principal_axes(points: np.ndarray, direction: str
+                    ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Variances (3,), ascending, and principal directions (3, 3; columns) of ``points``
+    (M, 3); None with fewer than :data:`MIN_PLANE_POINTS` points."""
     if direction not in DIRECTIONS:
         raise ValueError(f"expected a direction in {DIRECTIONS}, got {direction!r}")
     points = np.asarray(points, np.float64).reshape(-1, 3)
     if len(points) < MIN_PLANE_POINTS:
         return None
     rel = points - points.mean(axis=0)
-    _, vectors = np.linalg.eigh(rel.T @ rel)
-    return vectors[:, 0 if direction == "normal" else 2]
+    return np.linalg.eigh(rel.T @ rel)
+
+
+def principal_direction(points: np.ndarray, direction: str) -> np.ndarray | None:
+    """The unit principal direction (3,) of ``points`` (M, 3): ``"normal"``, that of the
+    smallest variance, or ``"long"``, that of the largest (sign arbitrary). None with fewer
+    than :data:`MIN_PLANE_POINTS` points."""
+    axes = _principal_axes(points, direction)
+    return None if axes is None else axes[1][:, 0 if direction == "normal" else 2]
 
 
 def flatness(points: np.ndarray, direction: str) -> float | None:
     """How far ``points`` (M, 3) are from a panel (``"normal"``: the smallest variance over
     the middle one) or from a bar (``"long"``: the middle variance over the largest); in
     [0, 1], 0 for a perfect one. None with fewer than :data:`MIN_PLANE_POINTS` points."""
-    if direction not in DIRECTIONS:
-        raise ValueError(f"expected a direction in {DIRECTIONS}, got {direction!r}")
-    points = np.asarray(points, np.float64).reshape(-1, 3)
-    if len(points) < MIN_PLANE_POINTS:
+    axes = _principal_axes(points, direction)
+    if axes is None:
         return None
-    rel = points - points.mean(axis=0)
-    var = np.linalg.eigvalsh(rel.T @ rel)
+    var = axes[0]
     num, den = (var[0], var[1]) if direction == "normal" else (var[1], var[2])
     return float(num / den) if den > 0 else 1.0
 

@@ -23,8 +23,8 @@ A cluster that holds more than the part (a door with a drawer front or a side pa
 temples with the frame) is less flat, or less straight, than the part: its orientation is
 then not the part's. :func:`flatness` measures that (0 for a perfect panel or bar), and a
 reference keeps the 95th percentile of its category's training parts' flatness; with
-``vote.plane_flatness = f > 0`` a cluster flatter than ``f`` times that is read from its
-plane, any other from Seg-Net's state.
+``vote.plane_flatness = f > 0`` a cluster whose flatness is at most ``f`` times that is
+read from its plane, any other from Seg-Net's state.
 """
 
 from __future__ import annotations

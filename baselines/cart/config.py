@@ -35,6 +35,12 @@ LEGACY_AXIS_LOSS = "signed"
 LEGACY_TTSA_METHOD = "adam"
 
 
+def check_choice(key: str, value: object, choices: tuple[str, ...]) -> None:
+    """``key``'s ``value`` must be one of ``choices``."""
+    if value not in choices:
+        raise ValueError(f"{key} must be one of {', '.join(choices)}, got {value!r}")
+
+
 def check_neighbours(net: str, k: object) -> None:
     """``{net}.normal_neighbours`` must be an integer >= 3 (a PCA normal needs a plane)."""
     if isinstance(k, bool) or not isinstance(k, int) or k < 3:
@@ -99,9 +105,7 @@ class ArtNetConfig:
 
     def __post_init__(self) -> None:
         check_neighbours("artnet", self.normal_neighbours)
-        if self.axis_loss not in AXIS_LOSSES:
-            raise ValueError(f"artnet.axis_loss must be one of {', '.join(AXIS_LOSSES)}, "
-                             f"got {self.axis_loss!r}")
+        check_choice("artnet.axis_loss", self.axis_loss, AXIS_LOSSES)
 
 
 @dataclass(frozen=True)
@@ -203,21 +207,13 @@ class VoteConfig:
         if not float(self.hinge_split) >= 0.0:
             raise ValueError(f"vote.hinge_split must be >= 0 (0 = off), got "
                              f"{self.hinge_split!r}")
-        if self.prismatic_range not in PRISMATIC_RANGES:
-            raise ValueError(f"vote.prismatic_range must be one of {', '.join(PRISMATIC_RANGES)}"
-                             f", got {self.prismatic_range!r}")
+        check_choice("vote.prismatic_range", self.prismatic_range, PRISMATIC_RANGES)
         if not float(self.plane_flatness) >= 0.0:
             raise ValueError(f"vote.plane_flatness must be >= 0 (0 = every part), got "
                              f"{self.plane_flatness!r}")
-        if self.revolute_state not in REVOLUTE_STATES:
-            raise ValueError(f"vote.revolute_state must be one of {', '.join(REVOLUTE_STATES)}"
-                             f", got {self.revolute_state!r}")
-        if self.axis not in AXIS_VOTES:
-            raise ValueError(f"vote.axis must be one of {', '.join(AXIS_VOTES)}, "
-                             f"got {self.axis!r}")
-        if self.motion not in MOTION_VOTES:
-            raise ValueError(f"vote.motion must be one of {', '.join(MOTION_VOTES)}, "
-                             f"got {self.motion!r}")
+        check_choice("vote.revolute_state", self.revolute_state, REVOLUTE_STATES)
+        check_choice("vote.axis", self.axis, AXIS_VOTES)
+        check_choice("vote.motion", self.motion, MOTION_VOTES)
 
 
 #: How Seg-Net's yaw estimate is refined (see :class:`YawRefineConfig`).
@@ -247,15 +243,9 @@ class YawRefineConfig:
     base: str = "planes"
 
     def __post_init__(self) -> None:
-        if self.method not in YAW_REFINES:
-            raise ValueError(f"yaw_refine.method must be one of {', '.join(YAW_REFINES)}, "
-                             f"got {self.method!r}")
-        if self.fallback not in YAW_FALLBACKS:
-            raise ValueError(f"yaw_refine.fallback must be one of {', '.join(YAW_FALLBACKS)}, "
-                             f"got {self.fallback!r}")
-        if self.base not in YAW_BASES:
-            raise ValueError(f"yaw_refine.base must be one of {', '.join(YAW_BASES)}, got "
-                             f"{self.base!r}")
+        check_choice("yaw_refine.method", self.method, YAW_REFINES)
+        check_choice("yaw_refine.fallback", self.fallback, YAW_FALLBACKS)
+        check_choice("yaw_refine.base", self.base, YAW_BASES)
 
 
 @dataclass(frozen=True)
@@ -309,9 +299,7 @@ class TTSAConfig:
     pri_step: float = 0.01
 
     def __post_init__(self) -> None:
-        if self.method not in TTSA_METHODS:
-            raise ValueError(f"ttsa.method must be one of {', '.join(TTSA_METHODS)}, got "
-                             f"{self.method!r}")
+        check_choice("ttsa.method", self.method, TTSA_METHODS)
         if int(self.steps) < 0:
             raise ValueError(f"ttsa.steps must be >= 0, got {self.steps!r}")
         if not (float(self.rev_step_deg) > 0 and float(self.pri_step) > 0):
@@ -395,15 +383,11 @@ class CartConfig:
     recipe: str = "custom"
 
     def __post_init__(self) -> None:
-        if self.seg_point_weight not in SEG_POINT_WEIGHTS:
-            raise ValueError(f"seg_point_weight must be one of {', '.join(SEG_POINT_WEIGHTS)}, "
-                             f"got {self.seg_point_weight!r}")
+        check_choice("seg_point_weight", self.seg_point_weight, SEG_POINT_WEIGHTS)
         if self.art_commands not in ("given", "all_parts"):
             raise ValueError(f"art_commands must be 'given' or 'all_parts', got "
                              f"{self.art_commands!r}")
-        if self.art_balance not in ART_BALANCES:
-            raise ValueError(f"art_balance must be one of {', '.join(ART_BALANCES)}, got "
-                             f"{self.art_balance!r}")
+        check_choice("art_balance", self.art_balance, ART_BALANCES)
         if (isinstance(self.art_type_balance, bool)
                 or not isinstance(self.art_type_balance, (int, float))
                 or not math.isfinite(self.art_type_balance) or self.art_type_balance < 0):
@@ -411,9 +395,7 @@ class CartConfig:
                              f"{self.art_type_balance!r}")
         if int(self.art_max_commands) < 1:
             raise ValueError(f"art_max_commands must be >= 1, got {self.art_max_commands!r}")
-        if self.stage_schedule not in STAGE_SCHEDULES:
-            raise ValueError(f"stage_schedule must be one of {', '.join(STAGE_SCHEDULES)}, "
-                             f"got {self.stage_schedule!r}")
+        check_choice("stage_schedule", self.stage_schedule, STAGE_SCHEDULES)
         if not 0.0 <= float(self.canonical_jitter_deg) <= 180.0:
             raise ValueError(f"canonical_jitter_deg must be in [0, 180] degrees, got "
                              f"{self.canonical_jitter_deg!r}")

@@ -333,6 +333,8 @@ class CartModel:
 
         parts, answers = [], []
         splits: list[tuple[np.ndarray, np.ndarray]] = []  # (cluster, kept) of split parts
+        pts_np_art = pts.cpu().numpy()
+        static_art = pts_np_art[clusters.labels == 0]
         for c, (pi, k) in enumerate(commands):
             idx_np = part_idx[c]
             idx = torch.as_tensor(idx_np, device=self.device)
@@ -348,9 +350,7 @@ class CartModel:
                                    k / (self.K - 1), signs, self.cfg.vote.motion))
             if self.cfg.vote.blends(revolute):
                 # Both in Art-Net's frame; the extent does not depend on the frame's yaw.
-                pts_np_art = pts.cpu().numpy()
-                joint_range = self.joint_range(category, revolute,
-                                               pts_np_art[clusters.labels == 0],
+                joint_range = self.joint_range(category, revolute, static_art,
                                                axis.cpu().numpy())
                 state, weight = self.part_state(clusters, idx_np, pts_np_art, revolute,
                                                 category, joint_range)

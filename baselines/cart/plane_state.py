@@ -150,29 +150,34 @@ class PlaneReferences:
 
     @classmethod
     def from_split(cls, path: str | os.PathLike) -> PlaneReferences:
-        """Each category's best reference over the revolute parts of a labelled split file,
-        in each sample's object frame (the points turned by minus the sample's ``yaw``)."""
+        """Each category's best reference over the revolute parts of a labelled split file
+        (:meth:`from_arrays` of its tables and arrays)."""
         with open_split(path) as f:
             if not f.has_labels:
                 raise CartbenchError(f"{path}: plane references need a labelled (kind 'full') "
                                      "split")
             parts, samples = f.table("parts"), f.table("samples")
-            rows = np.flatnonzero(np.asarray(parts["joint_type"]) == 0)
-            sample_rows = np.asarray(parts["sample_row"])[rows]
-            points = f.array("points", np.unique(sample_rows)) if len(rows) else None
-            labels = f.array("point_part", np.unique(sample_rows)) if len(rows) else None
-        if not len(rows):
-            return cls()
-        where = {int(r): i for i, r in enumerate(np.unique(sample_rows))}
+            points, labels = f.array("points"), f.array("point_part")
+        span = np.asarray(parts["q_open"], np.float64) - np.asarray(parts["q_closed"], np.float64)
+        return cls.from_arrays(parts, samples, span, points, labels)
+
+    @classmethod
+    def from_arrays(cls, parts: dict[str, np.ndarray], samples: dict[str, np.ndarray],
+                    span: np.ndarray, points: np.ndarray, labels: np.ndarray
+                    ) -> PlaneReferences:
+        """Each category's best reference over the revolute parts of a split's ``parts``
+        table, with their ranges ``span`` (rad), the ``samples`` table, and the samples'
+        ``points`` (S, N, 3) and ``point_part`` ``labels`` (S, N), in each sample's object
+        frame (the points turned by minus the sample's ``yaw``)."""
+        rows = np.flatnonzero(np.asarray(parts["joint_type"]) == 0)
         cats = np.asarray(samples["category"], dtype=object)
         yaw = np.asarray(samples["yaw"], np.float64)
-        span = np.asarray(parts["q_open"], np.float64) - np.asarray(parts["q_closed"], np.float64)
         truth: dict[str, list[tuple[np.ndarray, float]]] = {}
         spans: dict[str, list[float]] = {}
-        for i, r in zip(rows, sample_rows, strict=True):
+        for i, r in zip(rows, np.asarray(parts["sample_row"])[rows], strict=True):
             cat = str(cats[r])
             spans.setdefault(cat, []).append(float(span[i]))
-            pts = points[where[int(r)]][labels[where[int(r)]] == parts["part_id"][i]]
+            pts = points[r][labels[r] == parts["part_id"][i]]
             if len(pts) < MIN_PLANE_POINTS:
                 continue
             c, s = math.cos(-yaw[r]), math.sin(-yaw[r])
@@ -197,7 +202,7 @@ def fit_reference(parts: list[tuple[np.ndarray, float]]) -> PlaneReference | Non
     """The reference whose angle is nearest, on average, the turned angle (rad) of each
     part (points (M, 3) in the object frame, angle); None if that is more than
     :data:`MAX_FIT_DEG` off or no part has a direction."""
-    parts = [(p, a) for p, a in parts if principal_direction(p, "normal") is not None]
+    parts = [(p, a) for p, a in parts if len(p) >= MIN_PLANE_POINTS]
     if not parts:
         return None
     best: PlaneReference | None = None

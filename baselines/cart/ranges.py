@@ -115,6 +115,8 @@ class JointRanges:
             if not f.has_labels:
                 raise CartbenchError(f"{path}: joint ranges need a labelled (kind 'full') split")
             parts, samples = f.table("parts"), f.table("samples")
+            points, labels = f.array("points"), f.array("point_part")
+            movable = f.array("point_movable")
         span = np.asarray(parts["q_open"], np.float64) - np.asarray(parts["q_closed"], np.float64)
         if len(span) and not np.all(span > 0):
             bad = int(np.flatnonzero(~(span > 0))[0])
@@ -125,21 +127,17 @@ class JointRanges:
         keys = np.array([f"{c}/{k}" for c, k in zip(cats, kinds, strict=True)], dtype=object)
         by_category = {str(k): float(np.median(span[keys == k])) for k in sorted(set(keys))}
         overall = {str(k): float(np.median(span[kinds == k])) for k in sorted(set(kinds))}
-        return cls(by_category, overall, extent_ratios(path, parts, cats, span),
-                   PlaneReferences.from_split(path))
+        return cls(by_category, overall, extent_ratios(parts, cats, span, points, movable),
+                   PlaneReferences.from_arrays(parts, samples, span, points, labels))
 
 
-def extent_ratios(path: str | os.PathLike, parts: dict[str, np.ndarray], cats: np.ndarray,
-                  span: np.ndarray) -> dict[str, float]:
+def extent_ratios(parts: dict[str, np.ndarray], cats: np.ndarray, span: np.ndarray,
+                  points: np.ndarray, movable: np.ndarray) -> dict[str, float]:
     """Per category of ``cats`` (one per part row) and ``"*"``: the median range / static
-    extent over the prismatic parts of the split file ``path`` (whose ``parts`` table and
-    ranges ``span`` are given) that have an extent."""
+    extent over the prismatic parts of a split's ``parts`` table (ranges ``span``) that have
+    an extent, with the samples' ``points`` (S, N, 3) and ``point_movable`` flags (S, N)."""
     rows = np.flatnonzero(np.asarray(parts["joint_type"]) == 1)
-    if len(rows) == 0:
-        return {}
     sample_rows = np.asarray(parts["sample_row"])[rows]
-    with open_split(path) as f:
-        points, movable = f.array("points"), f.array("point_movable")
     ratios: dict[str, list[float]] = {}
     for i, r in zip(rows, sample_rows, strict=True):
         extent = extent_along(points[r][movable[r] == 0], parts["axis"][i])

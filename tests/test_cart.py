@@ -514,7 +514,7 @@ def test_config_round_trip_and_overrides():
     assert changed.ttsa.steps == 3 and changed.cluster.radius == 0.05
     with pytest.raises(CartbenchError, match="unknown Cart setting 'ttsa.stepz'"):
         cfg.with_overrides({"ttsa.stepz": 3})
-    assert (cfg.ttsa.method, cfg.ttsa.rev_step_deg, cfg.ttsa.pri_step) == ("search", 0.5, 0.01)
+    assert (cfg.ttsa.method, cfg.ttsa.rev_step_deg, cfg.ttsa.pri_step) == ("state", 0.5, 0.01)
     assert recipe("paper").ttsa.method == recipe("tiny").ttsa.method == "sign"
     legacy = cfg.to_dict()
     del legacy["ttsa"]["method"]  # a configuration stored before ttsa.method existed
@@ -526,7 +526,7 @@ def test_config_round_trip_and_overrides():
     with pytest.raises(CartbenchError, match="cluster.absorb_radius must be >= 0"):
         cfg.with_overrides({"cluster.absorb_radius": -1.0})
     with pytest.raises(CartbenchError,
-                       match="ttsa.method must be one of adam, sign, search, got 'sgd'"):
+                       match="ttsa.method must be one of adam, sign, search, state, got 'sgd'"):
         cfg.with_overrides({"ttsa.method": "sgd"})
     with pytest.raises(CartbenchError, match="ttsa.rev_step_deg and ttsa.pri_step must be > 0"):
         cfg.with_overrides({"ttsa.pri_step": 0.0})

@@ -80,7 +80,8 @@ def test_prismatic_range_setting_is_checked_and_defaults_to_category(cart_defaul
 def _prismatic_models(ranges: JointRanges, mode: str) -> CartModel:
     torch.manual_seed(0)
     cfg = recipe("tiny").with_overrides({"vote.state_weight_prismatic": 0.6,
-                                         "vote.prismatic_range": mode})
+                                         "vote.prismatic_range": mode,
+                                         "ttsa.method": "state"})
     model = CartModel(cfg, K=3, joint_ranges=ranges)
     with torch.no_grad():  # every point votes prismatic
         model.artnet.type_head[2].bias.fill_(20.0)
@@ -95,17 +96,18 @@ def test_predict_takes_the_prismatic_range_from_the_static_extent(first_test_com
     by_category = _prismatic_models(ranges, "category")
     same_networks(by_category, by_extent)
     s, cmd = first_test_command
-    a = by_extent.predict(s.points, cmd, ttsa=False, category=s.category).commands[0]
-    b = by_category.predict(s.points, cmd, ttsa=False, category=s.category).commands[0]
+    a = by_extent.predict(s.points, cmd, ttsa=True, category=s.category).commands[0]
+    b = by_category.predict(s.points, cmd, ttsa=True, category=s.category).commands[0]
     assert a.joint_type == b.joint_type == "prismatic"
     clusters, _ = by_extent.segment_and_yaw(np.asarray(s.points, np.float32))
     static = np.asarray(s.points, np.float64)[clusters.labels == 0]
     state = float(np.median(clusters.point_state[a.part_index]))
     extent = extent_along(static, a.axis)  # the sample frame: the extent is the same
     assert extent is not None
-    # Art-Net's own motion, from the category answer: phi = (b - w * to_go_cat) / (1 - w)
-    to_go = 1.0 - state
-    art = (b.motion - 0.6 * to_go * ranges.by_category[f"{s.category}/prismatic"]) / 0.4
+    art = a.motion_before_ttsa  # Art-Net's vote, the same in both
+    assert b.motion_before_ttsa == art
+    assert b.motion == pytest.approx(blended_motion(
+        art, state, 1.0, ranges.by_category[f"{s.category}/prismatic"], 0.6), rel=1e-5, abs=1e-7)
     want = blended_motion(art, state, 1.0, ranges.extent_ratio[s.category] * extent, 0.6)
     assert a.motion == pytest.approx(want, rel=1e-4, abs=1e-6)
     assert a.motion != pytest.approx(b.motion, abs=1e-4)

@@ -184,7 +184,8 @@ def _revolute_model(ranges: JointRanges | None, state: str) -> CartModel:
     torch.manual_seed(0)
     cfg = recipe("tiny").with_overrides({"vote.state_weight_revolute": 0.3,
                                          "vote.plane_state_weight": 0.7,
-                                         "vote.revolute_state": state})
+                                         "vote.revolute_state": state,
+                                         "ttsa.method": "state"})
     model = CartModel(cfg, K=3, joint_ranges=ranges)
     with torch.no_grad():  # every point votes revolute
         model.artnet.type_head[2].bias.fill_(-20.0)
@@ -200,14 +201,17 @@ def test_predict_reads_the_revolute_state_from_the_part_plane(first_test_command
     segnet = _revolute_model(ranges, "segnet")
     same_networks(segnet, plane)
     s, cmd = first_test_command
-    ans = plane.predict(s.points, cmd, ttsa=False, category=s.category)
+    ans = plane.predict(s.points, cmd, ttsa=True, category=s.category)
     a = ans.commands[0]
-    b = segnet.predict(s.points, cmd, ttsa=False, category=s.category).commands[0]
+    b = segnet.predict(s.points, cmd, ttsa=True, category=s.category).commands[0]
     assert a.joint_type == b.joint_type == "revolute"
     assert np.array_equal(a.part_index, b.part_index)
     clusters, _ = plane.segment_and_yaw(np.asarray(s.points, np.float32))
     r = ranges.by_category[f"{s.category}/revolute"]
-    art = (b.motion - 0.3 * (1.0 - clusters.state_of(a.part_index)) * r) / 0.7
+    art = a.motion_before_ttsa  # Art-Net's vote, the same in both
+    assert b.motion_before_ttsa == art
+    assert b.motion == pytest.approx(
+        blended_motion(art, clusters.state_of(a.part_index), 1.0, r, 0.3), rel=1e-5, abs=1e-7)
     pts = np.asarray(s.points, np.float64)[a.part_index]
     if ans.yaw is not None:  # Art-Net's frame: the sample frame turned by minus the yaw
         pts = _turn_z(pts, -math.degrees(ans.yaw))
@@ -218,8 +222,8 @@ def test_predict_reads_the_revolute_state_from_the_part_plane(first_test_command
     assert a.motion != pytest.approx(b.motion, abs=1e-4)
     # a part less flat than the gate allows takes Seg-Net's state and its weight
     plane.cfg = plane.cfg.with_overrides({"vote.plane_flatness": 1e-9})
-    gated = plane.predict(s.points, cmd, ttsa=False, category=s.category).commands[0]
+    gated = plane.predict(s.points, cmd, ttsa=True, category=s.category).commands[0]
     assert gated.motion == pytest.approx(b.motion, rel=1e-5, abs=1e-7)
     plane.joint_ranges = JointRanges(ranges.by_category, ranges.overall)  # saved before planes
     with pytest.raises(CartbenchError, match="plane references"):
-        plane.predict(s.points, cmd, ttsa=False, category=s.category)
+        plane.predict(s.points, cmd, ttsa=True, category=s.category)

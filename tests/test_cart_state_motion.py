@@ -66,11 +66,13 @@ RANGES = JointRanges({"cabinet/revolute": 1.2, "cabinet/prismatic": 0.3,
                       "storage/prismatic": 0.5}, {"revolute": 2.0, "prismatic": 0.1})
 
 
-def _models(w_rev: float, w_pri: float) -> tuple[CartModel, CartModel]:
+def _models(w_rev: float, w_pri: float, method: str = "state"
+            ) -> tuple[CartModel, CartModel]:
     torch.manual_seed(0)
     plain = CartModel(recipe("tiny"), K=3).eval()
     cfg = recipe("tiny").with_overrides({"vote.state_weight_revolute": w_rev,
-                                         "vote.state_weight_prismatic": w_pri})
+                                         "vote.state_weight_prismatic": w_pri,
+                                         "ttsa.method": method})
     blend = CartModel(cfg, K=3, joint_ranges=RANGES)
     blend.segnet.load_state_dict(plain.segnet.state_dict())
     blend.artnet.load_state_dict(plain.artnet.state_dict())
@@ -83,8 +85,9 @@ def test_predict_blends_art_nets_motion_with_seg_nets_state(tiny_split):
         s = f.sample(0)
     cmd = [(s.commands[0].point_index, 2)]
     a0 = plain.predict(s.points, cmd, ttsa=False, category=s.category).commands[0]
-    a1 = blend.predict(s.points, cmd, ttsa=False, category=s.category).commands[0]
+    a1 = blend.predict(s.points, cmd, ttsa=True, category=s.category).commands[0]
     assert np.array_equal(a0.axis, a1.axis) and np.array_equal(a0.part_index, a1.part_index)
+    assert a1.motion_before_ttsa == a0.motion and a1.ttsa_gaps == []
     clusters, _ = blend.segment_and_yaw(np.asarray(s.points, np.float32))
     state = float(np.median(clusters.point_state[a1.part_index]))
     revolute = a1.joint_type == "revolute"
@@ -92,15 +95,33 @@ def test_predict_blends_art_nets_motion_with_seg_nets_state(tiny_split):
     want = blended_motion(a0.motion, state, 1.0, joint_range, 0.3 if revolute else 0.6)
     assert a1.motion == pytest.approx(want, rel=1e-5, abs=1e-7)
     assert a1.motion != pytest.approx(a0.motion, abs=1e-6)
-    ttsa = blend.predict(s.points, cmd, ttsa=True, ttsa_steps=2, category=s.category)
-    assert ttsa.commands[0].motion_before_ttsa == pytest.approx(a1.motion)
+    # Cart w/o TTSA: Art-Net's vote alone, whatever the state weights.
+    assert blend.predict(s.points, cmd, ttsa=False, category=s.category).commands[0].motion \
+        == a0.motion
+
+
+@pytest.mark.parametrize("method", ["sign", "search"])
+def test_moved_cloud_steps_start_from_the_state_step(tiny_split, method):
+    _, state_only = _models(0.3, 0.6)
+    _, stepped = _models(0.3, 0.6, method)
+    with open_split(tiny_split["test"]) as f:
+        s = f.sample(0)
+    cmd = [(s.commands[0].point_index, 2)]
+    a1 = state_only.predict(s.points, cmd, ttsa=True, category=s.category).commands[0]
+    none = stepped.predict(s.points, cmd, ttsa=True, ttsa_steps=0, category=s.category)
+    assert none.commands[0].motion == pytest.approx(a1.motion, abs=1e-6)
+    two = stepped.predict(s.points, cmd, ttsa=True, ttsa_steps=2, category=s.category)
+    assert two.commands[0].motion_before_ttsa == a1.motion_before_ttsa
+    assert len(two.commands[0].ttsa_gaps) >= 2
 
 
 def test_predict_without_joint_ranges_says_what_is_missing():
     _, blend = _models(0.2, 1.0)
     blend.joint_ranges = None
+    points = (torch.rand(200, 3) - 0.5).numpy()
     with pytest.raises(CartbenchError, match="does not carry"):
-        blend.predict((torch.rand(200, 3) - 0.5).numpy(), [(5, 2)], ttsa=False)
+        blend.predict(points, [(5, 2)], ttsa=True)
+    assert len(blend.predict(points, [(5, 2)], ttsa=False).commands) == 1  # no state step
 
 
 def test_state_weight_settings_are_checked_and_default_to_the_paper():
@@ -110,21 +131,25 @@ def test_state_weight_settings_are_checked_and_default_to_the_paper():
     legacy = cfg.to_dict()
     del legacy["vote"]["state_weight_revolute"], legacy["vote"]["state_weight_prismatic"]
     del legacy["vote"]["plane_state_weight"]
+    legacy["ttsa"]["method"] = "search"  # ... and before ttsa.method "state"
     old = CartConfig.from_dict(legacy)  # a cart.pt saved before the fields
     assert old.vote.state_weight(True) == old.vote.state_weight(False) == 0.0
     with pytest.raises(CartbenchError, match=r"vote.state_weight_prismatic must be in \[0, 1\]"):
         cfg.with_overrides({"vote.state_weight_prismatic": 1.5})
     with pytest.raises(CartbenchError, match="needs artnet.axis_loss 'signed'"):
         cfg.with_overrides({"artnet.axis_loss": "sign_agnostic"})
-    with pytest.raises(CartbenchError, match="needs ttsa.method 'search' or 'sign'"):
+    with pytest.raises(CartbenchError, match="needs ttsa.method 'state', 'search' or 'sign'"):
         cfg.with_overrides({"ttsa.method": "adam"})
     only_prismatic = cfg.with_overrides({"vote.state_weight_revolute": 0.0,
                                          "vote.plane_state_weight": 0.0})
-    with pytest.raises(CartbenchError, match="needs ttsa.method 'search' or 'sign'"):
+    with pytest.raises(CartbenchError, match="needs ttsa.method 'state', 'search' or 'sign'"):
         only_prismatic.with_overrides({"ttsa.method": "adam"})
     assert cfg.with_overrides({"ttsa.method": "adam", "vote.state_weight_revolute": 0.0,
                                "vote.state_weight_prismatic": 0.0,
                                "vote.plane_state_weight": 0.0}).ttsa.method == "adam"
+    with pytest.raises(CartbenchError, match="ttsa.method 'state' needs vote.state_weight_"):
+        cfg.with_overrides({"vote.state_weight_revolute": 0.0, "vote.state_weight_prismatic": 0.0,
+                            "vote.plane_state_weight": 0.0})
     only_plane = cfg.with_overrides({"vote.state_weight_revolute": 0.0,
                                      "vote.state_weight_prismatic": 0.0})
     with pytest.raises(CartbenchError, match="plane_state_weight"):

@@ -161,10 +161,12 @@ class VoteConfig:
     paper's) or their median is taken (``"median"``, an option).
 
     ``state_weight_revolute`` / ``state_weight_prismatic`` (in [0, 1]; 0, the paper's and what
-    older checkpoints mean): the command's motion is ``(1 - w) * phi_art + w * (k / (K - 1) -
+    older checkpoints mean): TTSA's state step (with ``ttsa`` only; they stay here, where
+    checkpoints store them): the command's motion is ``(1 - w) * phi_art + w * (k / (K - 1) -
     s) * R``, a blend of Art-Net's voted motion with the one that Seg-Net's state ``s`` of the
     part (the median over its points) and the category's joint range ``R`` learnt from the
-    training split (``ranges.py``) give; README.md "Motion from Seg-Net's state".
+    training split (``ranges.py``) give; README.md "Motion from Seg-Net's state" and "TTSA's
+    state step".
     ``prismatic_range``: a prismatic part's ``R`` is its category's median (``"category"``,
     what older checkpoints mean) or, ``"extent"`` (README.md "Prismatic range from the
     object's extent"), the training split's range / extent ratio times the extent of the
@@ -278,7 +280,7 @@ class QuarterConfig:
                              f"{self.category_dropout!r}")
 
 
-TTSA_METHODS = ("adam", "sign", "search")
+TTSA_METHODS = ("adam", "sign", "search", "state")
 
 
 @dataclass(frozen=True)
@@ -290,7 +292,13 @@ class TTSAConfig:
     Departure) takes the same steps without the gradient: it evaluates both directions and
     keeps the better one if it lowers the gap; ``"adam"`` takes
     ``steps`` Adam steps of learning rate ``lr`` on a copy of the whole motion head (Eq. 6 as
-    the paper writes it, and what a stored configuration without ``method`` means)."""
+    the paper writes it, and what a stored configuration without ``method`` means).
+    ``"state"`` (the default recipe's since the twenty-third session; a Departure) takes
+    TTSA's state step alone (``VoteConfig``'s state weights), no moved-cloud step: the
+    steps read the moved cloud through Seg-Net's state, coarser than the state the step
+    read, and made the motion worse after it (README.md "TTSA's state step"). The state step
+    comes first with ``"sign"`` and ``"search"``; ``"adam"`` re-votes the motion head, so it
+    takes no state step."""
 
     steps: int = 10
     lr: float = 1e-3
@@ -409,10 +417,14 @@ class CartConfig:
                              f"artnet.axis_loss 'signed' (an axis "
                              f"that points the way the part opens), got "
                              f"{self.artnet.axis_loss!r}")
+        if not blends_state and self.ttsa.method == "state":
+            raise ValueError("ttsa.method 'state' needs vote.state_weight_* or "
+                             "vote.plane_state_weight > 0 (it takes TTSA's state step alone, "
+                             "which those weights make; with none TTSA would change nothing)")
         if blends_state and self.ttsa.method == "adam":
             raise ValueError("vote.state_weight_* (or plane_state_weight) > 0 needs ttsa.method "
-                             "'search' or 'sign' (the "
-                             "'adam' method re-votes the motion head, which drops the blend)")
+                             "'state', 'search' or 'sign' (the 'adam' method re-votes the "
+                             "motion head, which drops TTSA's state step)")
         if not 0.0 <= float(self.seg_articulation_prob) <= 1.0:
             raise ValueError(f"seg_articulation_prob must be in [0, 1], got "
                              f"{self.seg_articulation_prob!r}")
@@ -518,7 +530,9 @@ def _default() -> CartConfig:
     # since the twenty-first session ("Measured: normals as network input"). Since the
     # twenty-second a prismatic range comes from the object's extent, blended at 0.75, and a
     # revolute state from the part's plane where the part is flat (straight) enough, taken
-    # alone (validation: "Measured: states and ranges from the geometry").
+    # alone (validation: "Measured: states and ranges from the geometry"). Since the
+    # twenty-third TTSA is its state step alone, without the search after it ("TTSA's state
+    # step").
     return CartConfig(
         artnet=ArtNetConfig(normal_input=True),
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
@@ -530,7 +544,7 @@ def _default() -> CartConfig:
         art_train=StageConfig(steps=5000, batch_size=8, lr=1e-3, max_minutes=28.5),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),
         yaw_refine=YawRefineConfig(method="quarter", fallback="footprint", base="agree"),
-        ttsa=TTSAConfig(method="search", rev_step_deg=0.5, pri_step=0.01),
+        ttsa=TTSAConfig(method="state", rev_step_deg=0.5, pri_step=0.01),
         stage_schedule="concurrent",
         canonical_yaw=True,
         recipe="default",

@@ -9,6 +9,12 @@ over the part's points and directions normalised afterwards; with the sign-agnos
 orientation (:func:`consistent_signs`). With ``cfg.canonical_yaw`` Seg-Net also votes the
 cloud's yaw; Art-Net, its votes and TTSA then work on the cloud turned into that estimated
 object frame, and the axes, pivots and moved points are turned back into the sample frame.
+
+With ``ttsa`` the voted motion is adapted to the commanded state in two parts: the state
+step (where ``vote.state_weight_*`` or ``vote.plane_state_weight`` > 0) moves it toward the
+motion that takes the part from its read state to ``k / (K - 1)`` (:func:`blended_motion`),
+then, unless ``ttsa.method == "state"``, the moved-cloud steps of ``ttsa.py`` refine it.
+Without ``ttsa`` (Cart w/o TTSA) the motion is Art-Net's vote alone.
 """
 
 from __future__ import annotations
@@ -42,10 +48,10 @@ class CommandAnswer:
     joint_type: str  # "revolute" or "prismatic"
     axis: np.ndarray
     pivot: np.ndarray | None
-    motion: float
-    motion_before_ttsa: float
+    motion: float  # rad (revolute) or D (prismatic), signed
+    motion_before_ttsa: float  # Art-Net's voted motion, before TTSA's state step and steps
     part_index: np.ndarray
-    ttsa_gaps: list[float] = field(default_factory=list)
+    ttsa_gaps: list[float] = field(default_factory=list)  # the moved-cloud steps' gaps
 
 
 @dataclass
@@ -265,7 +271,7 @@ class CartModel:
                    revolute: bool, category: str | None, joint_range: float
                    ) -> tuple[float, float]:
         """The state of the part ``part_index`` of the cloud ``points`` (N, 3, Art-Net's
-        frame) that the motion blend reads, and its weight there: Seg-Net's state (the
+        frame) that TTSA's state step reads, and its weight there: Seg-Net's state (the
         median over its points) with ``vote.state_weight(revolute)``, or for a revolute part
         with ``vote.revolute_state == "plane"`` the one its points' orientation gives over
         ``joint_range`` (rad), with ``vote.plane_state_weight``, where its category has a
@@ -348,13 +354,15 @@ class CartModel:
                     revolute, axis, pivot, motion, signs = vote_part(c, idx)
             parts.append(PartJoint(idx, revolute, axis, pivot if revolute else axis * 0,
                                    k / (self.K - 1), signs, self.cfg.vote.motion))
-            if self.cfg.vote.blends(revolute):
-                # Both in Art-Net's frame; the extent does not depend on the frame's yaw.
+            art_motion = float(motion)
+            if ttsa and self.cfg.vote.blends(revolute):
+                # TTSA's state step. Both in Art-Net's frame; the extent does not depend on the
+                # frame's yaw.
                 joint_range = self.joint_range(category, revolute, static_art,
                                                axis.cpu().numpy())
                 state, weight = self.part_state(clusters, idx_np, pts_np_art, revolute,
                                                 category, joint_range)
-                motion = blended_motion(float(motion), state, k / (self.K - 1), joint_range,
+                motion = blended_motion(art_motion, state, k / (self.K - 1), joint_range,
                                         weight)
             out_axis = self.from_art_frame(axis, yaw)
             out_pivot = None if pivot is None else self.from_art_frame(pivot, yaw)
@@ -362,8 +370,8 @@ class CartModel:
                 "revolute" if revolute else "prismatic",
                 out_axis.cpu().numpy().astype(np.float64),
                 None if out_pivot is None else out_pivot.cpu().numpy().astype(np.float64),
-                float(motion), float(motion), idx_np))
-        if ttsa and commands:
+                float(motion), art_motion, idx_np))
+        if ttsa and commands and self.cfg.ttsa.method != "state":
             steps = self.cfg.ttsa.steps if ttsa_steps is None else int(ttsa_steps)
             lr = self.cfg.ttsa.lr if ttsa_lr is None else float(ttsa_lr)
             with torch.enable_grad():

@@ -10,10 +10,11 @@ the ``ttsa`` setting. Settings (``--set KEY=VALUE``):
   ``{"seg_train.steps": 200, "cluster.radius": 0.04}``; with a checkpoint (``predict``) only
   the inference-time ``cluster.*``, ``vote.*``, ``yaw_refine.*`` and ``ttsa.*`` may differ from
   the checkpoint's;
-- ``ttsa``: adapt the motion at test time; ``ttsa_steps``, ``ttsa_lr``: None = the
-  recipe's values (``ttsa_lr`` is Adam's, for ``ttsa.method = "adam"``); the method and the
-  sign steps' sizes are ``overrides`` ``ttsa.method``, ``ttsa.rev_step_deg``,
-  ``ttsa.pri_step``;
+- ``ttsa``: adapt the motion at test time (TTSA's state step, then the moved-cloud steps of
+  ``ttsa.method`` unless it is ``"state"``; false: Art-Net's voted motion alone);
+  ``ttsa_steps``, ``ttsa_lr``: None = the recipe's values (``ttsa_lr`` is Adam's, for
+  ``ttsa.method = "adam"``); the method and the steps' sizes are ``overrides``
+  ``ttsa.method``, ``ttsa.rev_step_deg``, ``ttsa.pri_step``;
 - ``progress_every``: optimiser steps between two saves of a training stage's state.
 
 ``--epochs E`` sets both stages to ``E`` passes over the training file (their wall-clock caps

@@ -98,12 +98,16 @@ def main() -> int:
     model.eval()
     with open_split(args.data) as f:
         samples = [f.sample(i) for i in range(min(args.samples, len(f)))]
-    for label, ttsa in (("without TTSA", False), (f"with TTSA ({cfg.ttsa.steps} steps)", True)):
+    t_cfg = model.cfg.ttsa
+    how = ("its state step alone" if t_cfg.method == "state"
+           else f"{t_cfg.method}, {t_cfg.steps} steps")
+    for label, ttsa in (("without TTSA", False), (f"with TTSA ({how})", True)):
         times = []
         for s in samples:
             t = time.perf_counter()
             model.predict(np.asarray(s.points), [(c.point_index, c.target_node)
-                                                 for c in s.commands], ttsa=ttsa)
+                                                 for c in s.commands], ttsa=ttsa,
+                          category=s.category)
             times.append(time.perf_counter() - t)
         print(f"infer {label}: {statistics.median(times) * 1000:.0f} ms per sample "
               f"(median of {len(times)})")

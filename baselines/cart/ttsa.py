@@ -21,6 +21,10 @@ each step evaluates the gap with each part's motion one step larger and one step
 (one batched Seg-Net pass) and keeps the best of them if it lowers the gap. Seg-Net reads
 voxelised points, so its state is nearly flat in a small motion and its gradient's sign does
 not say which way the gap falls (README.md, "TTSA by search").
+
+These are TTSA's moved-cloud steps. Its state step, which comes before the sign steps and
+the search and is all of TTSA with ``ttsa.method = "state"`` (the default recipe's), needs no
+moved cloud: :func:`baselines.cart.infer.blended_motion` (README.md "TTSA's state step").
 """
 
 from __future__ import annotations

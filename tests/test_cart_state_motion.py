@@ -79,11 +79,9 @@ def _models(w_rev: float, w_pri: float, method: str = "state"
     return plain, blend.eval()
 
 
-def test_predict_blends_art_nets_motion_with_seg_nets_state(tiny_split):
+def test_predict_blends_art_nets_motion_with_seg_nets_state(first_test_command):
     plain, blend = _models(0.3, 0.6)
-    with open_split(tiny_split["test"]) as f:
-        s = f.sample(0)
-    cmd = [(s.commands[0].point_index, 2)]
+    s, cmd = first_test_command
     a0 = plain.predict(s.points, cmd, ttsa=False, category=s.category).commands[0]
     a1 = blend.predict(s.points, cmd, ttsa=True, category=s.category).commands[0]
     assert np.array_equal(a0.axis, a1.axis) and np.array_equal(a0.part_index, a1.part_index)
@@ -101,12 +99,10 @@ def test_predict_blends_art_nets_motion_with_seg_nets_state(tiny_split):
 
 
 @pytest.mark.parametrize("method", ["sign", "search"])
-def test_moved_cloud_steps_start_from_the_state_step(tiny_split, method):
+def test_moved_cloud_steps_start_from_the_state_step(first_test_command, method):
     _, state_only = _models(0.3, 0.6)
     _, stepped = _models(0.3, 0.6, method)
-    with open_split(tiny_split["test"]) as f:
-        s = f.sample(0)
-    cmd = [(s.commands[0].point_index, 2)]
+    s, cmd = first_test_command
     a1 = state_only.predict(s.points, cmd, ttsa=True, category=s.category).commands[0]
     none = stepped.predict(s.points, cmd, ttsa=True, ttsa_steps=0, category=s.category)
     assert none.commands[0].motion == pytest.approx(a1.motion, abs=1e-6)

@@ -18,6 +18,7 @@ AXIS_LOSSES = ("signed", "sign_agnostic", "upward")
 AXIS_VOTES = ("mean", "principal")
 PRISMATIC_RANGES = ("category", "extent")
 REVOLUTE_STATES = ("segnet", "plane")
+PRISMATIC_STATES = ("segnet", "front")
 #: How the per-point motions of a part are voted (see :class:`VoteConfig`).
 MOTION_VOTES = ("mean", "median")
 #: How the two training stages are scheduled (see :class:`CartConfig`).
@@ -179,6 +180,12 @@ class VoteConfig:
     ``state_weight_revolute`` where the category has no reference, or where ``plane_flatness``
     > 0 and the part is less flat (or straight) than that many times the 95th percentile of
     its category's training parts (``plane_state.flatness``; 0 = every part).
+    ``prismatic_state``: a prismatic part's ``s`` is Seg-Net's (``"segnet"``, what older
+    checkpoints mean) or, ``"front"`` (README.md "Prismatic state from the drawer's front"),
+    ``(1 - front_state_weight) * s_SegNet + front_state_weight * s_front`` (weight in [0,
+    1]), ``s_front`` the gap between the part's front and that of the static frame around it
+    along the predicted axis, less its category's closed offset, over ``R``
+    (``front_state.py``); Seg-Net's alone where the part or its frame has too few points.
 
     ``hinge_split`` (D; 0 = off, the paper's and what older checkpoints mean): a revolute
     part whose points' predicted hinge lines fall in two groups more than this far apart is
@@ -191,6 +198,8 @@ class VoteConfig:
     revolute_state: str = "segnet"
     plane_state_weight: float = 0.0
     plane_flatness: float = 0.0
+    prismatic_state: str = "segnet"
+    front_state_weight: float = 0.0
     hinge_split: float = 0.0
 
     def state_weight(self, revolute: bool) -> float:
@@ -202,7 +211,8 @@ class VoteConfig:
         return self.state_weight(revolute) > 0 or plane
 
     def __post_init__(self) -> None:
-        for name in ("state_weight_revolute", "state_weight_prismatic", "plane_state_weight"):
+        for name in ("state_weight_revolute", "state_weight_prismatic", "plane_state_weight",
+                     "front_state_weight"):
             w = getattr(self, name)
             if not 0.0 <= float(w) <= 1.0:
                 raise ValueError(f"vote.{name} must be in [0, 1], got {w!r}")
@@ -214,6 +224,7 @@ class VoteConfig:
             raise ValueError(f"vote.plane_flatness must be >= 0 (0 = every part), got "
                              f"{self.plane_flatness!r}")
         check_choice("vote.revolute_state", self.revolute_state, REVOLUTE_STATES)
+        check_choice("vote.prismatic_state", self.prismatic_state, PRISMATIC_STATES)
         check_choice("vote.axis", self.axis, AXIS_VOTES)
         check_choice("vote.motion", self.motion, MOTION_VOTES)
 
@@ -532,14 +543,16 @@ def _default() -> CartConfig:
     # revolute state from the part's plane where the part is flat (straight) enough, taken
     # alone (validation: "Measured: states and ranges from the geometry"). Since the
     # twenty-third TTSA is its state step alone, without the search after it ("TTSA's state
-    # step").
+    # step"). Since the twenty-fourth a drawer's state is a quarter Seg-Net's, three quarters
+    # the one its front gives ("Measured: a drawer's state from its front, within its frame").
     return CartConfig(
         artnet=ArtNetConfig(normal_input=True),
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
                               views=4, command_thresholds=(0.4, 0.3, 0.2, 0.1)),
         vote=VoteConfig(motion="median", state_weight_revolute=0.2, state_weight_prismatic=0.75,
                         prismatic_range="extent", revolute_state="plane",
-                        plane_state_weight=1.0, plane_flatness=2.0, hinge_split=0.45),
+                        plane_state_weight=1.0, plane_flatness=2.0, prismatic_state="front",
+                        front_state_weight=0.75, hinge_split=0.45),
         seg_train=StageConfig(steps=6000, batch_size=8, lr=2e-3, max_minutes=24.5),
         art_train=StageConfig(steps=5000, batch_size=8, lr=1e-3, max_minutes=28.5),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),

@@ -268,14 +268,16 @@ class CartModel:
         return self.joint_ranges.range_of(category, "revolute" if revolute else "prismatic")
 
     def part_state(self, clusters: Clusters, part_index: np.ndarray, points: np.ndarray,
-                   revolute: bool, category: str | None, joint_range: float
-                   ) -> tuple[float, float]:
+                   revolute: bool, category: str | None, joint_range: float,
+                   axis: np.ndarray | None = None) -> tuple[float, float]:
         """The state of the part ``part_index`` of the cloud ``points`` (N, 3, Art-Net's
         frame) that TTSA's state step reads, and its weight there: Seg-Net's state (the
         median over its points) with ``vote.state_weight(revolute)``, or for a revolute part
         with ``vote.revolute_state == "plane"`` the one its points' orientation gives over
         ``joint_range`` (rad), with ``vote.plane_state_weight``, where its category has a
-        reference (``plane_state.py``)."""
+        reference (``plane_state.py``); for a prismatic part with ``vote.prismatic_state ==
+        "front"`` Seg-Net's state blended with the one its front gives along its ``axis``
+        (3, the same frame) over ``joint_range`` (D), where it has one (``front_state.py``)."""
         vote_cfg = self.cfg.vote
         if revolute and vote_cfg.revolute_state == "plane":
             if self.joint_ranges.planes is None:
@@ -287,7 +289,17 @@ class CartModel:
                                                    vote_cfg.plane_flatness)
             if state is not None:
                 return state, float(vote_cfg.plane_state_weight)
-        return clusters.state_of(part_index), vote_cfg.state_weight(revolute)
+        segnet_state = clusters.state_of(part_index)
+        if not revolute and vote_cfg.prismatic_state == "front":
+            if axis is None:
+                raise ValueError("a prismatic state from the front needs the axis")
+            front = self.joint_ranges.drawer_state(category, points[part_index],
+                                                   points[clusters.labels == 0], axis,
+                                                   joint_range)
+            if front is not None:
+                f = float(vote_cfg.front_state_weight)
+                segnet_state = (1.0 - f) * segnet_state + f * front
+        return segnet_state, vote_cfg.state_weight(revolute)
 
     def hinge_part(self, out: ArtOutput, c: int, part_index: np.ndarray, pts: torch.Tensor,
                    command_point: int) -> np.ndarray:
@@ -361,7 +373,7 @@ class CartModel:
                 joint_range = self.joint_range(category, revolute, static_art,
                                                axis.cpu().numpy())
                 state, weight = self.part_state(clusters, idx_np, pts_np_art, revolute,
-                                                category, joint_range)
+                                                category, joint_range, axis.cpu().numpy())
                 motion = blended_motion(art_motion, state, k / (self.K - 1), joint_range,
                                         weight)
             out_axis = self.from_art_frame(axis, yaw)

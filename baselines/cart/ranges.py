@@ -14,7 +14,9 @@ axis (:func:`extent_along`). ``vote.prismatic_range = "extent"`` (README.md "Pri
 from the object's extent") takes a prismatic part's range as that ratio times the extent of
 the cloud's static points along the predicted axis (:meth:`JointRanges.prismatic_range`).
 It keeps as well each category's reference direction for a revolute part's state from its
-points' orientation (``plane_state.py``, ``vote.revolute_state = "plane"``).
+points' orientation (``plane_state.py``, ``vote.revolute_state = "plane"``), and each
+category's closed front offset for a drawer's state from its front (``front_state.py``,
+``vote.prismatic_state = "front"``).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from baselines.cart.front_state import front_gap, front_offsets, front_state
 from baselines.cart.plane_state import PlaneReferences
 from cartbench.data import open_split
 from cartbench.errors import CartbenchError
@@ -57,12 +60,15 @@ class JointRanges:
     ``extent_ratio`` maps a category, and ``"*"`` all categories, to the median prismatic
     range / static extent (dimensionless, > 0), empty in files that predate it; ``planes``,
     the categories' references for a revolute state from the part's orientation, None in
-    files that predate them."""
+    files that predate them; ``front_offset`` maps a category, and ``"*"``, to the median
+    closed gap between a drawer's front and its frame's (D, any sign; ``front_state.py``),
+    None in files that predate it."""
 
     by_category: dict[str, float] = field(default_factory=dict)
     overall: dict[str, float] = field(default_factory=dict)
     extent_ratio: dict[str, float] = field(default_factory=dict)
     planes: PlaneReferences | None = None
+    front_offset: dict[str, float] | None = None
 
     def __post_init__(self) -> None:
         for name in ("by_category", "overall", "extent_ratio"):
@@ -70,6 +76,10 @@ class JointRanges:
                 if not (np.isfinite(value) and value > 0):
                     raise ValueError(f"expected a positive joint range for {name}[{key!r}], "
                                      f"got {value!r}")
+        for key, value in (self.front_offset or {}).items():
+            if not np.isfinite(value):
+                raise ValueError(f"expected a finite front offset for front_offset[{key!r}], "
+                                 f"got {value!r}")
 
     def range_of(self, category: str | None, joint_type: str) -> float:
         """The range of a ``joint_type`` part of ``category`` (None: any category)."""
@@ -96,17 +106,40 @@ class JointRanges:
         extent = extent_along(static_points, axis)
         return self.range_of(category, "prismatic") if extent is None else ratio * extent
 
+    def drawer_state(self, category: str | None, part_points: np.ndarray,
+                     static_points: np.ndarray, axis: np.ndarray,
+                     joint_range: float) -> float | None:
+        """A prismatic part's normalised state from its front (``front_state.py``): the gap
+        between the front of its ``part_points`` (M, 3) and that of the frame of the cloud's
+        ``static_points`` (S, 3) around it along its ``axis`` (3,), all in one frame, less
+        the category's closed offset (all categories' for one the split lacks), over
+        ``joint_range`` (D). None where the points have no front."""
+        if self.front_offset is None:
+            raise CartbenchError("vote.prismatic_state 'front' needs the training split's "
+                                 "front offsets, which these joint ranges do not carry (saved "
+                                 "before they were stored); set vote.prismatic_state to "
+                                 "'segnet', or retrain")
+        offset = self.front_offset.get(str(category), self.front_offset.get("*"))
+        gap = front_gap(part_points, static_points, axis)
+        if gap is None or offset is None:
+            return None
+        return front_state(gap, offset, joint_range)
+
     def to_dict(self) -> dict:
         return {"by_category": dict(self.by_category), "overall": dict(self.overall),
                 "extent_ratio": dict(self.extent_ratio),
-                **({} if self.planes is None else {"planes": self.planes.to_dict()})}
+                **({} if self.planes is None else {"planes": self.planes.to_dict()}),
+                **({} if self.front_offset is None
+                   else {"front_offset": dict(self.front_offset)})}
 
     @classmethod
     def from_dict(cls, d: dict) -> JointRanges:
+        front = d.get("front_offset")
         return cls({str(k): float(v) for k, v in d["by_category"].items()},
                    {str(k): float(v) for k, v in d["overall"].items()},
                    {str(k): float(v) for k, v in d.get("extent_ratio", {}).items()},
-                   None if d.get("planes") is None else PlaneReferences.from_dict(d["planes"]))
+                   None if d.get("planes") is None else PlaneReferences.from_dict(d["planes"]),
+                   None if front is None else {str(k): float(v) for k, v in front.items()})
 
     @classmethod
     def from_split(cls, path: str | os.PathLike) -> JointRanges:
@@ -128,7 +161,8 @@ class JointRanges:
         by_category = {str(k): float(np.median(span[keys == k])) for k in sorted(set(keys))}
         overall = {str(k): float(np.median(span[kinds == k])) for k in sorted(set(kinds))}
         return cls(by_category, overall, extent_ratios(parts, cats, span, points, movable),
-                   PlaneReferences.from_arrays(parts, samples, span, points, labels))
+                   PlaneReferences.from_arrays(parts, samples, span, points, labels),
+                   front_offsets(parts, cats, span, points, labels, movable))
 
 
 def extent_ratios(parts: dict[str, np.ndarray], cats: np.ndarray, span: np.ndarray,

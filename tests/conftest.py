@@ -36,6 +36,54 @@ def tiny_split(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture
+def tiny_train_prismatic_parts(tiny_split):
+    """``(sample, part)`` for every prismatic part of the tiny split's training file."""
+    from cartbench.data import open_split
+
+    with open_split(tiny_split["train"]) as f:
+        samples = [f.sample(i) for i in range(len(f))]
+    return [(s, p) for s in samples for p in s.labels.parts if p.joint_type == "prismatic"]
+
+
+@pytest.fixture
+def assert_category_medians():
+    """``check(stored, values)``: ``stored`` (category and ``"*"`` -> float) holds the median
+    of each category's ``values`` (category -> list) and ``"*"`` that of all of them."""
+    import numpy as np
+
+    def check(stored: dict[str, float], values: dict[str, list[float]]) -> None:
+        assert values, "expected some values to take the medians of"
+        assert set(stored) == set(values) | {"*"}
+        for cat, vs in values.items():
+            assert stored[cat] == pytest.approx(float(np.median(vs)))
+        every = [v for vs in values.values() for v in vs]
+        assert stored["*"] == pytest.approx(float(np.median(every)))
+
+    return check
+
+
+@pytest.fixture
+def prismatic_cart():
+    """``build(ranges, overrides)``: a tiny-recipe Cart model (K = 3, torch seed 0) with the
+    joint ``ranges``, TTSA's state step alone and the given ``overrides``, whose Art-Net
+    votes every point prismatic."""
+    import torch
+
+    from baselines.cart.config import recipe
+    from baselines.cart.infer import CartModel
+
+    def build(ranges, overrides: dict):
+        torch.manual_seed(0)
+        cfg = recipe("tiny").with_overrides({"ttsa.method": "state", **overrides})
+        model = CartModel(cfg, K=3, joint_ranges=ranges)
+        with torch.no_grad():
+            model.artnet.type_head[2].bias.fill_(20.0)
+        return model.eval()
+
+    return build
+
+
+@pytest.fixture
 def cart_default_without():
     from baselines.cart.config import CartConfig, recipe
 

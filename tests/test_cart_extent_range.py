@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from baselines.cart.config import recipe
-from baselines.cart.infer import CartModel, blended_motion
+from baselines.cart.infer import blended_motion
 from baselines.cart.ranges import JointRanges, extent_along
-from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 
 
@@ -28,23 +26,14 @@ def test_extent_along_by_hand():
     assert extent_along(np.ones((40, 3)), np.array([0.0, 0.0, 1.0])) is None  # no extent
 
 
-def test_extent_ratios_are_the_medians_of_the_training_parts(tiny_split):
+def test_extent_ratios_are_the_medians_of_the_training_parts(
+        tiny_split, tiny_train_prismatic_parts, assert_category_medians):
     ranges = JointRanges.from_split(tiny_split["train"])
     ratios: dict[str, list[float]] = {}
-    with open_split(tiny_split["train"]) as f:
-        for i in range(len(f)):
-            s = f.sample(i)
-            static = s.points[s.labels.point_movable == 0]
-            for p in s.labels.parts:
-                if p.joint_type == "prismatic":
-                    extent = extent_along(static, p.axis)
-                    ratios.setdefault(s.category, []).append((p.q_open - p.q_closed) / extent)
-    assert ratios, "the tiny split should hold prismatic parts"
-    assert set(ranges.extent_ratio) == set(ratios) | {"*"}
-    for cat, values in ratios.items():
-        assert ranges.extent_ratio[cat] == pytest.approx(float(np.median(values)))
-    every = [v for vs in ratios.values() for v in vs]
-    assert ranges.extent_ratio["*"] == pytest.approx(float(np.median(every)))
+    for s, p in tiny_train_prismatic_parts:
+        extent = extent_along(s.points[s.labels.point_movable == 0], p.axis)
+        ratios.setdefault(s.category, []).append((p.q_open - p.q_closed) / extent)
+    assert_category_medians(ranges.extent_ratio, ratios)
     assert JointRanges.from_dict(ranges.to_dict()) == ranges
 
 
@@ -77,23 +66,13 @@ def test_prismatic_range_setting_is_checked_and_defaults_to_category(cart_defaul
         recipe("default").with_overrides({"vote.prismatic_range": "depth"})
 
 
-def _prismatic_models(ranges: JointRanges, mode: str) -> CartModel:
-    torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({"vote.state_weight_prismatic": 0.6,
-                                         "vote.prismatic_range": mode,
-                                         "ttsa.method": "state"})
-    model = CartModel(cfg, K=3, joint_ranges=ranges)
-    with torch.no_grad():  # every point votes prismatic
-        model.artnet.type_head[2].bias.fill_(20.0)
-    return model.eval()
-
-
 def test_predict_takes_the_prismatic_range_from_the_static_extent(first_test_command,
-                                                                  same_networks):
+                                                                  same_networks, prismatic_cart):
     ranges = JointRanges({"cabinet/prismatic": 0.3, "storage/prismatic": 0.5},
                          {"revolute": 2.0, "prismatic": 0.1}, {"cabinet": 2.0, "storage": 3.0})
-    by_extent = _prismatic_models(ranges, "extent")
-    by_category = _prismatic_models(ranges, "category")
+    by_extent, by_category = (prismatic_cart(ranges, {"vote.state_weight_prismatic": 0.6,
+                                                      "vote.prismatic_range": mode})
+                              for mode in ("extent", "category"))
     same_networks(by_category, by_extent)
     s, cmd = first_test_command
     a = by_extent.predict(s.points, cmd, ttsa=True, category=s.category).commands[0]

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from baselines.cart.config import recipe
 from baselines.cart.front_state import FRONT_LATERAL_RADIUS, front_gap, front_state
-from baselines.cart.infer import CartModel, blended_motion
+from baselines.cart.infer import blended_motion
 from baselines.cart.ranges import JointRanges
-from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 
 X = np.array([1.0, 0.0, 0.0])
@@ -61,26 +59,17 @@ def test_front_state_is_clipped():
     assert front_state(0.5, 0.0, 0.3) == 1.0
 
 
-def test_front_offsets_are_the_medians_of_the_training_parts(tiny_split):
+def test_front_offsets_are_the_medians_of_the_training_parts(
+        tiny_split, tiny_train_prismatic_parts, assert_category_medians):
     ranges = JointRanges.from_split(tiny_split["train"])
     offsets: dict[str, list[float]] = {}
-    with open_split(tiny_split["train"]) as f:
-        for i in range(len(f)):
-            s = f.sample(i)
-            static = s.points[s.labels.point_movable == 0]
-            for p in s.labels.parts:
-                if p.joint_type == "prismatic":
-                    gap = front_gap(s.points[s.labels.point_part == p.part_id], static, p.axis)
-                    if gap is not None:
-                        opening = p.state * (p.q_open - p.q_closed)
-                        offsets.setdefault(s.category, []).append(gap - opening)
-    assert offsets, "the tiny split should hold prismatic parts with a front"
+    for s, p in tiny_train_prismatic_parts:
+        gap = front_gap(s.points[s.labels.point_part == p.part_id],
+                        s.points[s.labels.point_movable == 0], p.axis)
+        if gap is not None:
+            offsets.setdefault(s.category, []).append(gap - p.state * (p.q_open - p.q_closed))
     assert ranges.front_offset is not None
-    assert set(ranges.front_offset) == set(offsets) | {"*"}
-    for cat, values in offsets.items():
-        assert ranges.front_offset[cat] == pytest.approx(float(np.median(values)))
-    every = [v for vs in offsets.values() for v in vs]
-    assert ranges.front_offset["*"] == pytest.approx(float(np.median(every)))
+    assert_category_medians(ranges.front_offset, offsets)
     assert JointRanges.from_dict(ranges.to_dict()) == ranges
 
 
@@ -118,24 +107,15 @@ def test_prismatic_state_setting(cart_default_without):
         recipe("default").with_overrides({"vote.front_state_weight": -0.1})
 
 
-def _prismatic_model(ranges: JointRanges, state: str) -> CartModel:
-    torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({"vote.state_weight_prismatic": 0.6,
-                                         "vote.prismatic_state": state,
-                                         "vote.front_state_weight": 0.3,
-                                         "ttsa.method": "state"})
-    model = CartModel(cfg, K=3, joint_ranges=ranges)
-    with torch.no_grad():  # every point votes prismatic
-        model.artnet.type_head[2].bias.fill_(20.0)
-    return model.eval()
-
-
-def test_predict_blends_the_drawer_state_from_its_front(first_test_command, same_networks):
+def test_predict_blends_the_drawer_state_from_its_front(first_test_command, same_networks,
+                                                        prismatic_cart):
     ranges = JointRanges({"cabinet/prismatic": 0.3, "storage/prismatic": 0.5},
                          {"revolute": 2.0, "prismatic": 0.4}, {},
                          front_offset={"*": -0.05})
-    front = _prismatic_model(ranges, "front")
-    segnet = _prismatic_model(ranges, "segnet")
+    front, segnet = (prismatic_cart(ranges, {"vote.state_weight_prismatic": 0.6,
+                                             "vote.prismatic_state": state,
+                                             "vote.front_state_weight": 0.3})
+                     for state in ("front", "segnet"))
     same_networks(segnet, front)
     s, cmd = first_test_command
     a = front.predict(s.points, cmd, ttsa=True, category=s.category).commands[0]

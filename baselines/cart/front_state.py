@@ -10,7 +10,7 @@ the [1] percentile of the projections of the static points that lie within
 :data:`FRONT_LATERAL_RADIUS` of the part's points across ``a`` (the frame around the
 drawer, not the whole body: a static point mislabelled far away, or a body that is deeper
 elsewhere, does not set it). The fixed distance per category is the median over the
-training split's prismatic parts of ``gap - opening`` (:func:`front_offsets`); the part's
+training split's prismatic parts of ``gap - opening`` (``ranges.front_offsets``); the part's
 state over its range ``R`` is then ``opening / R``, clipped to [0, 1] (README.md "Prismatic
 state from the drawer's front").
 """
@@ -64,28 +64,6 @@ def front_gap(part_points: np.ndarray, static_points: np.ndarray,
                  - np.percentile(frame @ a, FRONT_PERCENTILES[1]))
 
 
-def front_offsets(parts: dict[str, np.ndarray], cats: np.ndarray, span: np.ndarray,
-                  points: np.ndarray, labels: np.ndarray,
-                  movable: np.ndarray) -> dict[str, float]:
-    """Per category of ``cats`` (one per part row) and ``"*"``: the median of ``front_gap -
-    opening`` (D) over the prismatic parts of a split's ``parts`` table (ranges ``span``)
-    that have a front, with the samples' ``points`` (S, N, 3), ``point_part`` ``labels``
-    and ``point_movable`` flags (S, N); the opening is ``state * span``."""
-    rows = np.flatnonzero(np.asarray(parts["joint_type"]) == 1)
-    sample_rows = np.asarray(parts["sample_row"])[rows]
-    offsets: dict[str, list[float]] = {}
-    for i, r in zip(rows, sample_rows, strict=True):
-        gap = front_gap(points[r][labels[r] == parts["part_id"][i]],
-                        points[r][movable[r] == 0], parts["axis"][i])
-        if gap is not None:
-            opening = float(parts["state"][i]) * float(span[i])
-            offsets.setdefault(str(cats[i]), []).append(gap - opening)
-    out = {k: float(np.median(v)) for k, v in sorted(offsets.items())}
-    if offsets:
-        out["*"] = float(np.median([x for v in offsets.values() for x in v]))
-    return out
-
-
 def front_state(gap: float, offset: float, joint_range: float) -> float:
     """A drawer's normalised state from its front ``gap`` (D), its category's closed
     ``offset`` (D) and its ``joint_range`` (D, > 0): ``(gap - offset) / joint_range``
@@ -94,4 +72,4 @@ def front_state(gap: float, offset: float, joint_range: float) -> float:
 
 
 __all__ = ["FRONT_LATERAL_RADIUS", "FRONT_PERCENTILES", "MIN_FRONT_POINTS", "frame_points",
-           "front_gap", "front_offsets", "front_state"]
+           "front_gap", "front_state"]

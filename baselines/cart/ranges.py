@@ -22,11 +22,12 @@ category's closed front offset for a drawer's state from its front (``front_stat
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from baselines.cart.front_state import front_gap, front_offsets, front_state
+from baselines.cart.front_state import front_gap, front_state
 from baselines.cart.plane_state import PlaneReferences
 from cartbench.data import open_split
 from cartbench.errors import CartbenchError
@@ -165,22 +166,51 @@ class JointRanges:
                    front_offsets(parts, cats, span, points, labels, movable))
 
 
+def prismatic_medians(parts: dict[str, np.ndarray], cats: np.ndarray,
+                      value: Callable[[int, int], float | None]) -> dict[str, float]:
+    """Per category of ``cats`` (one per part row) and ``"*"``: the median of ``value(i,
+    r)`` (part row ``i`` of sample row ``r``) over the prismatic parts of a split's
+    ``parts`` table where it is not None."""
+    rows = np.flatnonzero(np.asarray(parts["joint_type"]) == 1)
+    sample_rows = np.asarray(parts["sample_row"])[rows]
+    values: dict[str, list[float]] = {}
+    for i, r in zip(rows, sample_rows, strict=True):
+        v = value(int(i), int(r))
+        if v is not None:
+            values.setdefault(str(cats[i]), []).append(float(v))
+    out = {k: float(np.median(v)) for k, v in sorted(values.items())}
+    if values:
+        out["*"] = float(np.median([x for v in values.values() for x in v]))
+    return out
+
+
 def extent_ratios(parts: dict[str, np.ndarray], cats: np.ndarray, span: np.ndarray,
                   points: np.ndarray, movable: np.ndarray) -> dict[str, float]:
     """Per category of ``cats`` (one per part row) and ``"*"``: the median range / static
     extent over the prismatic parts of a split's ``parts`` table (ranges ``span``) that have
     an extent, with the samples' ``points`` (S, N, 3) and ``point_movable`` flags (S, N)."""
-    rows = np.flatnonzero(np.asarray(parts["joint_type"]) == 1)
-    sample_rows = np.asarray(parts["sample_row"])[rows]
-    ratios: dict[str, list[float]] = {}
-    for i, r in zip(rows, sample_rows, strict=True):
+    def ratio(i: int, r: int) -> float | None:
         extent = extent_along(points[r][movable[r] == 0], parts["axis"][i])
-        if extent is not None:
-            ratios.setdefault(str(cats[i]), []).append(float(span[i]) / extent)
-    out = {k: float(np.median(v)) for k, v in sorted(ratios.items())}
-    if ratios:
-        out["*"] = float(np.median([x for v in ratios.values() for x in v]))
-    return out
+        return None if extent is None else float(span[i]) / extent
+
+    return prismatic_medians(parts, cats, ratio)
 
 
-__all__ = ["EXTENT_PERCENTILES", "JOINT_CODES", "JointRanges", "extent_along", "extent_ratios"]
+def front_offsets(parts: dict[str, np.ndarray], cats: np.ndarray, span: np.ndarray,
+                  points: np.ndarray, labels: np.ndarray,
+                  movable: np.ndarray) -> dict[str, float]:
+    """Per category of ``cats`` (one per part row) and ``"*"``: the median of ``front_gap -
+    opening`` (D; ``front_state.py``) over the prismatic parts of a split's ``parts`` table
+    (ranges ``span``) that have a front, with the samples' ``points`` (S, N, 3),
+    ``point_part`` ``labels`` and ``point_movable`` flags (S, N); the opening is ``state *
+    span``."""
+    def offset(i: int, r: int) -> float | None:
+        gap = front_gap(points[r][labels[r] == parts["part_id"][i]],
+                        points[r][movable[r] == 0], parts["axis"][i])
+        return None if gap is None else gap - float(parts["state"][i]) * float(span[i])
+
+    return prismatic_medians(parts, cats, offset)
+
+
+__all__ = ["EXTENT_PERCENTILES", "JOINT_CODES", "JointRanges", "extent_along", "extent_ratios",
+           "front_offsets", "prismatic_medians"]

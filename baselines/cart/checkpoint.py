@@ -38,9 +38,8 @@ def save_cart(path: str | os.PathLike, model: CartModel, *, train_fingerprint: s
     return path
 
 
-def load_cart(path: str | os.PathLike, *, expected_K: int | None = None, device: str = "cpu"
-              ) -> tuple[CartModel, dict]:
-    """The model and the file's metadata (everything but the weights)."""
+def read_weights(path: str | os.PathLike, device: str = "cpu") -> dict:
+    """The raw ``cart.pt`` dict at ``path``; refuses a file that is not one."""
     path = Path(path)
     try:
         blob = torch.load(path, map_location=device, weights_only=True)
@@ -49,6 +48,14 @@ def load_cart(path: str | os.PathLike, *, expected_K: int | None = None, device:
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
         raise CartbenchError(f"{path}: expected Cart weights of format {FORMAT!r}, got {got!r}")
+    return blob
+
+
+def load_cart(path: str | os.PathLike, *, expected_K: int | None = None, device: str = "cpu"
+              ) -> tuple[CartModel, dict]:
+    """The model and the file's metadata (everything but the weights)."""
+    path = Path(path)
+    blob = read_weights(path, device)
     K = int(blob["K"])
     if expected_K is not None and int(expected_K) != K:
         raise CartbenchError(

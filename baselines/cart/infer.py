@@ -259,7 +259,9 @@ class CartModel:
             raise CartbenchError("vote.state_weight_* > 0 needs the training split's joint "
                                  "ranges, which this checkpoint does not carry (trained before "
                                  "they were stored); set vote.state_weight_revolute and "
-                                 "vote.state_weight_prismatic to 0, or retrain")
+                                 "vote.state_weight_prismatic to 0, or add them with "
+                                 "`python -m baselines.cart.refresh_ranges CHECKPOINT --data "
+                                 "TRAIN.h5`")
         if not revolute and self.cfg.vote.prismatic_range == "extent":
             if static_points is None or axis is None:
                 raise ValueError("a prismatic range from the extent needs the static points "
@@ -284,7 +286,9 @@ class CartModel:
                 raise CartbenchError("vote.revolute_state 'plane' needs the training split's "
                                      "plane references, which this checkpoint does not carry "
                                      "(saved before they were stored); set "
-                                     "vote.revolute_state to 'segnet', or retrain")
+                                     "vote.revolute_state to 'segnet', or add them with "
+                                     "`python -m baselines.cart.refresh_ranges CHECKPOINT "
+                                     "--data TRAIN.h5`")
             state = self.joint_ranges.planes.state(category, points[part_index], joint_range,
                                                    vote_cfg.plane_flatness)
             if state is not None:

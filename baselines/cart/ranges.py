@@ -103,7 +103,9 @@ class JointRanges:
             raise CartbenchError("vote.prismatic_range 'extent' needs the training split's "
                                  "range / extent ratios, which these joint ranges do not "
                                  "carry (saved before they were stored); set "
-                                 "vote.prismatic_range to 'category', or retrain")
+                                 "vote.prismatic_range to 'category', or add them with "
+                                 "`python -m baselines.cart.refresh_ranges CHECKPOINT --data "
+                                 "TRAIN.h5`")
         extent = extent_along(static_points, axis)
         return self.range_of(category, "prismatic") if extent is None else ratio * extent
 
@@ -119,7 +121,9 @@ class JointRanges:
             raise CartbenchError("vote.prismatic_state 'front' needs the training split's "
                                  "front offsets, which these joint ranges do not carry (saved "
                                  "before they were stored); set vote.prismatic_state to "
-                                 "'segnet', or retrain")
+                                 "'segnet', or add them with "
+                                 "`python -m baselines.cart.refresh_ranges CHECKPOINT --data "
+                                 "TRAIN.h5`")
         offset = self.front_offset.get(str(category), self.front_offset.get("*"))
         gap = front_gap(part_points, static_points, axis)
         if gap is None or offset is None:

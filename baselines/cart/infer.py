@@ -271,15 +271,17 @@ class CartModel:
 
     def part_state(self, clusters: Clusters, part_index: np.ndarray, points: np.ndarray,
                    revolute: bool, category: str | None, joint_range: float,
-                   axis: np.ndarray | None = None) -> tuple[float, float]:
+                   axis: np.ndarray | None = None,
+                   static_points: np.ndarray | None = None) -> tuple[float, float]:
         """The state of the part ``part_index`` of the cloud ``points`` (N, 3, Art-Net's
         frame) that TTSA's state step reads, and its weight there: Seg-Net's state (the
         median over its points) with ``vote.state_weight(revolute)``, or for a revolute part
         with ``vote.revolute_state == "plane"`` the one its points' orientation gives over
         ``joint_range`` (rad), with ``vote.plane_state_weight``, where its category has a
         reference (``plane_state.py``); for a prismatic part with ``vote.prismatic_state ==
-        "front"`` Seg-Net's state blended with the one its front gives along its ``axis``
-        (3, the same frame) over ``joint_range`` (D), where it has one (``front_state.py``)."""
+        "front"`` Seg-Net's state blended with the one its front gives against the cloud's
+        ``static_points`` (S, 3) along its ``axis`` (3; both in the same frame) over
+        ``joint_range`` (D), where it has one (``front_state.py``)."""
         vote_cfg = self.cfg.vote
         if revolute and vote_cfg.revolute_state == "plane":
             if self.joint_ranges.planes is None:
@@ -295,11 +297,11 @@ class CartModel:
                 return state, float(vote_cfg.plane_state_weight)
         segnet_state = clusters.state_of(part_index)
         if not revolute and vote_cfg.prismatic_state == "front":
-            if axis is None:
-                raise ValueError("a prismatic state from the front needs the axis")
+            if axis is None or static_points is None:
+                raise ValueError("a prismatic state from the front needs the axis and the "
+                                 "static points")
             front = self.joint_ranges.drawer_state(category, points[part_index],
-                                                   points[clusters.labels == 0], axis,
-                                                   joint_range)
+                                                   static_points, axis, joint_range)
             if front is not None:
                 f = float(vote_cfg.front_state_weight)
                 segnet_state = (1.0 - f) * segnet_state + f * front
@@ -374,10 +376,10 @@ class CartModel:
             if ttsa and self.cfg.vote.blends(revolute):
                 # TTSA's state step. Both in Art-Net's frame; the extent does not depend on the
                 # frame's yaw.
-                joint_range = self.joint_range(category, revolute, static_art,
-                                               axis.cpu().numpy())
+                axis_np = axis.cpu().numpy()
+                joint_range = self.joint_range(category, revolute, static_art, axis_np)
                 state, weight = self.part_state(clusters, idx_np, pts_np_art, revolute,
-                                                category, joint_range, axis.cpu().numpy())
+                                                category, joint_range, axis_np, static_art)
                 motion = blended_motion(art_motion, state, k / (self.K - 1), joint_range,
                                         weight)
             out_axis = self.from_art_frame(axis, yaw)

@@ -189,7 +189,12 @@ class VoteConfig:
 
     ``hinge_split`` (D; 0 = off, the paper's and what older checkpoints mean): a revolute
     part whose points' predicted hinge lines fall in two groups more than this far apart is
-    split, and the command is voted over the command point's group (``joint_split.py``)."""
+    split, and the command is voted over the command point's group (``joint_split.py``).
+    ``type_split`` (a count of points; 0 = off, the paper's and what older checkpoints mean):
+    where the command point's ``type_split`` nearest points of its part vote the other joint
+    type than the whole part, and at least ``cluster.min_points`` points of the part predict
+    that type, the command is voted over those points and the rest of the part becomes a part
+    of its own (``joint_split.split_by_type``), before the hinge split."""
     axis: str = "mean"
     motion: str = "mean"
     state_weight_revolute: float = 0.0
@@ -201,6 +206,7 @@ class VoteConfig:
     prismatic_state: str = "segnet"
     front_state_weight: float = 0.0
     hinge_split: float = 0.0
+    type_split: int = 0
 
     def state_weight(self, revolute: bool) -> float:
         return float(self.state_weight_revolute if revolute else self.state_weight_prismatic)
@@ -219,6 +225,10 @@ class VoteConfig:
         if not float(self.hinge_split) >= 0.0:
             raise ValueError(f"vote.hinge_split must be >= 0 (0 = off), got "
                              f"{self.hinge_split!r}")
+        if isinstance(self.type_split, bool) or not isinstance(self.type_split, int) \
+                or self.type_split < 0:
+            raise ValueError(f"vote.type_split must be a whole number of points >= 0 (0 = "
+                             f"off), got {self.type_split!r}")
         check_choice("vote.prismatic_range", self.prismatic_range, PRISMATIC_RANGES)
         if not float(self.plane_flatness) >= 0.0:
             raise ValueError(f"vote.plane_flatness must be >= 0 (0 = every part), got "
@@ -545,6 +555,8 @@ def _default() -> CartConfig:
     # twenty-third TTSA is its state step alone, without the search after it ("TTSA's state
     # step"). Since the twenty-fourth a drawer's state is a quarter Seg-Net's, three quarters
     # the one its front gives ("Measured: a drawer's state from its front, within its frame").
+    # Since the twenty-fifth a part whose points predict two joint types is split at the
+    # command point's 16 nearest ("Measured: a part split by its joint types").
     return CartConfig(
         artnet=ArtNetConfig(normal_input=True),
         cluster=ClusterConfig(radius=0.025, min_points=48, absorb_radius=0.15, nearest_max=0.02,
@@ -552,7 +564,7 @@ def _default() -> CartConfig:
         vote=VoteConfig(motion="median", state_weight_revolute=0.2, state_weight_prismatic=0.75,
                         prismatic_range="extent", revolute_state="plane",
                         plane_state_weight=1.0, plane_flatness=2.0, prismatic_state="front",
-                        front_state_weight=0.75, hinge_split=0.45),
+                        front_state_weight=0.75, hinge_split=0.45, type_split=16),
         seg_train=StageConfig(steps=6000, batch_size=8, lr=2e-3, max_minutes=24.5),
         art_train=StageConfig(steps=5000, batch_size=8, lr=1e-3, max_minutes=28.5),
         quarter_train=StageConfig(steps=3000, batch_size=16, lr=1e-3, max_minutes=4.0),

@@ -28,7 +28,7 @@ from baselines.cart.artnet import ArtNet, ArtOutput
 from baselines.cart.clustering import Clusters, cluster_parts
 from baselines.cart.config import CartConfig
 from baselines.cart.geometry import move_points, rotate_z
-from baselines.cart.joint_split import split_by_hinge
+from baselines.cart.joint_split import split_by_hinge, split_by_type
 from baselines.cart.quarter import QuarterNet, pick_front
 from baselines.cart.ranges import JointRanges
 from baselines.cart.segnet import SegNet
@@ -173,8 +173,9 @@ def blended_motion(art_motion: float, state: float, target_state: float, joint_r
 def split_labels(clusters: Clusters, splits: list[tuple[np.ndarray, np.ndarray]],
                  conf: dict[int, float], state: dict[int, float]) -> np.ndarray:
     """The cluster labels (N,) with the points of each split part (``(cluster's points, kept
-    points)``, ``vote.hinge_split``) that were not kept given a new label, the next free one:
-    a cluster whose points predict two hinges is two parts. ``conf`` and ``state`` (label ->
+    points)``, ``vote.type_split`` and ``vote.hinge_split``) that were not kept given a new
+    label, the next free one: a cluster whose points predict two joint types, or two hinges,
+    is two parts. ``conf`` and ``state`` (label ->
     value) are updated in place: the new part takes its cluster's confidence and both parts'
     states are re-voted from their own points (``Clusters.state_of``)."""
     labels = clusters.labels.copy()
@@ -363,6 +364,16 @@ class CartModel:
             idx_np = part_idx[c]
             idx = torch.as_tensor(idx_np, device=self.device)
             revolute, axis, pivot, motion, signs = vote_part(c, idx)
+            if self.cfg.vote.type_split > 0:
+                kept = split_by_type(pts_np_art, idx_np,
+                                     torch.sigmoid(out.type_logit[0, c, idx]).cpu().numpy(),
+                                     int(pi), self.cfg.vote.type_split,
+                                     self.cfg.cluster.min_points)
+                if len(kept) < len(idx_np):
+                    splits.append((idx_np, kept))
+                    idx_np = part_idx[c] = kept
+                    idx = torch.as_tensor(idx_np, device=self.device)
+                    revolute, axis, pivot, motion, signs = vote_part(c, idx)
             if revolute and self.cfg.vote.hinge_split > 0:
                 kept = self.hinge_part(out, c, idx_np, pts, int(pi))
                 if len(kept) < len(idx_np):

@@ -1,4 +1,4 @@
-"""A revolute part whose points predict two hinges is two parts: keep the command point's.
+"""A part whose points predict two joints is two parts: keep the command point's.
 
 Seg-Net's clusters can merge two parts whose offset-shifted points meet, such as the two
 temples of a pair of eyeglasses folded towards each other. Art-Net's vote then averages over
@@ -9,6 +9,13 @@ line, so feet sliding along one hinge stay together). Where the two groups' cent
 than ``separation`` D apart and each holds at least ``min_points`` points, the group holding
 most of the command point's ``k`` nearest points of the part is kept; otherwise the part is
 kept whole. An option, not the paper's (README.md, "Measured: a part split by its hinges").
+
+Such a merge can also join parts of two joint types, such as a drawer and the door beside
+it: the part's type vote then follows the larger one, whatever part the command points at.
+Art-Net's per-point types still tell them apart (:func:`split_by_type`): where the command
+point's ``k`` nearest points of the part vote the other type than the whole part, and at
+least ``min_points`` of the part's points predict that type, those points are kept. An
+option, not the paper's (README.md, "Measured: a part split by its joint types").
 """
 
 from __future__ import annotations
@@ -61,3 +68,26 @@ def split_by_hinge(points: np.ndarray, part_index: np.ndarray, feet: np.ndarray,
     near = np.argsort(d, kind="stable")[: min(k, len(part_index))]
     keep = int(np.bincount(labels[near], minlength=2).argmax())
     return part_index[labels == keep]
+
+
+def split_by_type(points: np.ndarray, part_index: np.ndarray, prismatic_prob: np.ndarray,
+                  command_point: int, k: int, min_points: int) -> np.ndarray:
+    """The indices (ascending) of the part ``part_index`` (M,) to keep for the command on point
+    ``command_point``: ``points`` (N, 3) the cloud (D), ``prismatic_prob`` (M,) Art-Net's
+    per-point probability that the part's joint is prismatic. The points whose type (prob >
+    0.5) is the one the command point's ``k`` nearest points of the part vote (their mean
+    prob), where that differs from the whole part's vote and at least ``min_points`` points
+    predict it; otherwise the whole part."""
+    part_index = np.asarray(part_index)
+    prob = np.asarray(prismatic_prob, np.float64)
+    if len(prob) != len(part_index):
+        raise ValueError(f"expected one prismatic probability per part point "
+                         f"({len(part_index)}), got {len(prob)}")
+    whole = bool(prob.mean() > 0.5)
+    d = np.linalg.norm(points[part_index] - points[command_point], axis=1)
+    near = np.argsort(d, kind="stable")[: min(int(k), len(part_index))]
+    local = bool(prob[near].mean() > 0.5)
+    agree = (prob > 0.5) == local
+    if local == whole or int(agree.sum()) < min_points:
+        return part_index
+    return part_index[agree]

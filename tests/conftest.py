@@ -84,6 +84,62 @@ def prismatic_cart():
 
 
 @pytest.fixture
+def one_cluster_cart():
+    """``build(overrides, points, command_point)``: a tiny untrained Cart model (K = 3, torch
+    seed 0, ``cluster.min_points`` 20 and the given ``overrides``) whose every point votes
+    revolute and whose Seg-Net clusters of ``points`` are replaced by one known part: the 200
+    points nearest ``command_point`` (label 1; per-point states evenly from 0 to 1)."""
+    import numpy as np
+    import torch
+
+    from baselines.cart.clustering import Clusters
+    from baselines.cart.config import recipe
+    from baselines.cart.infer import CartModel
+
+    def build(overrides: dict, points, command_point: int):
+        torch.manual_seed(0)
+        model = CartModel(recipe("tiny").with_overrides({"cluster.min_points": 20,
+                                                         **overrides}), K=3)
+        with torch.no_grad():
+            model.artnet.type_head[-1].weight.zero_()
+            model.artnet.type_head[-1].bias.fill_(-5.0)
+        d = np.linalg.norm(points - points[command_point], axis=1)
+        labels = np.zeros(len(points), np.int64)
+        labels[np.argsort(d, kind="stable")[:200]] = 1
+        point_state = np.linspace(0.0, 1.0, len(points))
+        clusters = Clusters(labels, np.array([np.median(point_state[labels == 1])]),
+                            np.array([0.9]), np.array([200]), point_state)
+        model.segment_and_yaw = lambda pts, category=None: (clusters, None)
+        return model.eval()
+
+    return build
+
+
+@pytest.fixture
+def artnet_vote_over():
+    """``vote_over(model, points, mask_points, kept)``: Art-Net's voted (axis, pivot, motion)
+    for one command to node 2 over the points ``kept``, with Art-Net reading the part
+    ``mask_points`` of the cloud ``points`` (N, 3) in the sample frame."""
+    import torch
+
+    from baselines.cart.infer import vote
+
+    def vote_over(model, points, mask_points, kept):
+        pts = torch.as_tensor(points)
+        mask = torch.zeros((1, 1, len(pts)), dtype=torch.bool)
+        mask[0, 0, torch.as_tensor(mask_points)] = True
+        with torch.no_grad():
+            out = model.artnet.decode(model.artnet.fuse(
+                model.artnet.point_features(pts.unsqueeze(0), mask), torch.tensor([[2]])))
+        _, axis, pivot, motion, _ = vote(out, 0, torch.as_tensor(kept), pts,
+                                         model.cfg.artnet.axis_loss == "sign_agnostic",
+                                         model.cfg.vote.axis, model.cfg.vote.motion)
+        return axis.numpy(), pivot.numpy(), float(motion)
+
+    return vote_over
+
+
+@pytest.fixture
 def cart_default_without():
     from baselines.cart.config import CartConfig, recipe
 

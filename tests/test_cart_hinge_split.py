@@ -9,9 +9,8 @@ import torch
 import baselines.cart.infer as cart_infer
 from baselines.cart.clustering import Clusters
 from baselines.cart.config import CartConfig, recipe
-from baselines.cart.infer import CartModel, split_labels, vote
+from baselines.cart.infer import split_labels
 from baselines.cart.joint_split import hinge_plane_coordinates, split_by_hinge, two_means
-from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 
 
@@ -106,32 +105,11 @@ def test_split_labels_give_the_rest_of_a_split_cluster_a_new_part():
     np.testing.assert_array_equal(clusters.labels, labels)  # the clusters are not changed
 
 
-def _revolute_model(hinge_split: float, points: np.ndarray, command_point: int) -> CartModel:
-    """A tiny untrained model whose every point votes revolute and whose Seg-Net clusters are
-    replaced by one known part: the 200 points nearest the command point (label 1)."""
-    torch.manual_seed(0)
-    model = CartModel(recipe("tiny").with_overrides({"vote.hinge_split": hinge_split,
-                                                     "cluster.min_points": 20}), K=3)
-    with torch.no_grad():
-        model.artnet.type_head[-1].weight.zero_()
-        model.artnet.type_head[-1].bias.fill_(-5.0)
-    d = np.linalg.norm(points - points[command_point], axis=1)
-    labels = np.zeros(len(points), np.int64)
-    labels[np.argsort(d, kind="stable")[:200]] = 1
-    point_state = np.linspace(0.0, 1.0, len(points))
-    clusters = Clusters(labels, np.array([np.median(point_state[labels == 1])]),
-                        np.array([0.9]), np.array([200]), point_state)
-    model.segment_and_yaw = lambda pts, category=None: (clusters, None)
-    return model.eval()
 
 
-def _sample(tiny_split):
-    with open_split(tiny_split["test"]) as f:
-        s = f.sample(0)
-    return np.asarray(s.points, np.float32), int(s.commands[0].point_index)
-
-
-def test_predict_votes_over_the_kept_points_and_labels_the_rest(tiny_split, monkeypatch):
+def test_predict_votes_over_the_kept_points_and_labels_the_rest(first_test_command,
+                                                                one_cluster_cart,
+                                                                artnet_vote_over, monkeypatch):
     calls = []
 
     def first_half(points, part_index, feet, axes, command_point, separation, min_points):
@@ -139,9 +117,11 @@ def test_predict_votes_over_the_kept_points_and_labels_the_rest(tiny_split, monk
         return np.asarray(part_index)[: len(part_index) // 2]
 
     monkeypatch.setattr(cart_infer, "split_by_hinge", first_half)
-    points, pi = _sample(tiny_split)
-    model = _revolute_model(0.45, points, pi)
-    plain = _revolute_model(0.0, points, pi).predict(points, [(pi, 2)], ttsa=False)
+    s, cmds = first_test_command
+    points, pi = np.asarray(s.points, np.float32), int(cmds[0][0])
+    model = one_cluster_cart({"vote.hinge_split": 0.45}, points, pi)
+    plain = one_cluster_cart({"vote.hinge_split": 0.0}, points, pi).predict(points, [(pi, 2)],
+                                                                             ttsa=False)
     ans = model.predict(points, [(pi, 2)], ttsa=False)
     whole = plain.commands[0].part_index
     assert len(whole) == 200 and len(calls) == 1
@@ -149,18 +129,10 @@ def test_predict_votes_over_the_kept_points_and_labels_the_rest(tiny_split, monk
     a = ans.commands[0]
     np.testing.assert_array_equal(a.part_index, whole[:100])
     # The answer is Art-Net's vote over the kept points (Art-Net read the whole cluster).
-    pts = torch.as_tensor(points)
-    mask = torch.zeros((1, 1, len(pts)), dtype=torch.bool)
-    mask[0, 0, torch.as_tensor(whole)] = True
-    with torch.no_grad():
-        out = model.artnet.decode(model.artnet.fuse(
-            model.artnet.point_features(pts.unsqueeze(0), mask), torch.tensor([[2]])))
-    _, axis, pivot, motion, _ = vote(out, 0, torch.as_tensor(whole[:100]), pts,
-                                     model.cfg.artnet.axis_loss == "sign_agnostic",
-                                     model.cfg.vote.axis, model.cfg.vote.motion)
-    np.testing.assert_allclose(a.axis, axis.numpy(), atol=1e-6)
-    np.testing.assert_allclose(a.pivot, pivot.numpy(), atol=1e-6)
-    assert a.motion == pytest.approx(float(motion), abs=1e-6)
+    axis, pivot, motion = artnet_vote_over(model, points, whole, whole[:100])
+    np.testing.assert_allclose(a.axis, axis, atol=1e-6)
+    np.testing.assert_allclose(a.pivot, pivot, atol=1e-6)
+    assert a.motion == pytest.approx(motion, abs=1e-6)
     assert a.motion != pytest.approx(plain.commands[0].motion, abs=1e-7)
     # The points left out are a new part of the segmentation, with its own state.
     assert (ans.point_part[whole[100:]] == 2).all() and (ans.point_part[whole[:100]] == 1).all()
@@ -170,15 +142,19 @@ def test_predict_votes_over_the_kept_points_and_labels_the_rest(tiny_split, monk
     assert ans.part_state[2] == pytest.approx(np.median(state[whole[100:]]))
 
 
-def test_predict_does_not_split_when_off_or_prismatic(tiny_split, monkeypatch):
-    def refuse(*args, **kwargs):
-        raise AssertionError("split_by_hinge must not be called")
+def test_predict_does_not_split_when_off_or_prismatic(first_test_command, one_cluster_cart,
+                                                      monkeypatch):
+    # Nor by type: vote.type_split is off (0) in the tiny recipe.
+    for name in ("split_by_hinge", "split_by_type"):
+        def refuse(*args, _name=name, **kwargs):
+            raise AssertionError(f"{_name} must not be called")
 
-    monkeypatch.setattr(cart_infer, "split_by_hinge", refuse)
-    points, pi = _sample(tiny_split)
-    assert _revolute_model(0.0, points, pi).predict(
+        monkeypatch.setattr(cart_infer, name, refuse)
+    s, cmds = first_test_command
+    points, pi = np.asarray(s.points, np.float32), int(cmds[0][0])
+    assert one_cluster_cart({"vote.hinge_split": 0.0}, points, pi).predict(
         points, [(pi, 2)], ttsa=False).commands[0].joint_type == "revolute"
-    prismatic = _revolute_model(0.45, points, pi)
+    prismatic = one_cluster_cart({"vote.hinge_split": 0.45}, points, pi)
     with torch.no_grad():
         prismatic.artnet.type_head[-1].bias.fill_(5.0)
     assert prismatic.predict(points, [(pi, 2)], ttsa=False).commands[0].joint_type == "prismatic"

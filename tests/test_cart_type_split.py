@@ -5,14 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 import baselines.cart.infer as cart_infer
-from baselines.cart.clustering import Clusters
 from baselines.cart.config import CartConfig, recipe
-from baselines.cart.infer import CartModel, vote
 from baselines.cart.joint_split import split_by_type
-from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 
 # Ten points on the x axis, 1 D apart; the part is all of them, stored at indices 20..29 of
@@ -71,32 +67,11 @@ def test_split_by_type_refuses_a_probability_per_point_mismatch():
         split_by_type(cloud, part, PROB[:9], 29, 3, 4)
 
 
-def _one_cluster_model(overrides: dict, points: np.ndarray, command_point: int) -> CartModel:
-    """A tiny untrained model whose Seg-Net clusters are replaced by one known part: the 200
-    points nearest the command point (label 1); every point votes revolute."""
-    torch.manual_seed(0)
-    model = CartModel(recipe("tiny").with_overrides({"cluster.min_points": 20, **overrides}),
-                      K=3)
-    with torch.no_grad():
-        model.artnet.type_head[-1].weight.zero_()
-        model.artnet.type_head[-1].bias.fill_(-5.0)
-    d = np.linalg.norm(points - points[command_point], axis=1)
-    labels = np.zeros(len(points), np.int64)
-    labels[np.argsort(d, kind="stable")[:200]] = 1
-    point_state = np.linspace(0.0, 1.0, len(points))
-    clusters = Clusters(labels, np.array([np.median(point_state[labels == 1])]),
-                        np.array([0.9]), np.array([200]), point_state)
-    model.segment_and_yaw = lambda pts, category=None: (clusters, None)
-    return model.eval()
 
 
-def _sample(tiny_split):
-    with open_split(tiny_split["test"]) as f:
-        s = f.sample(0)
-    return np.asarray(s.points, np.float32), int(s.commands[0].point_index)
-
-
-def test_predict_votes_over_the_kept_points_and_labels_the_rest(tiny_split, monkeypatch):
+def test_predict_votes_over_the_kept_points_and_labels_the_rest(first_test_command,
+                                                                one_cluster_cart,
+                                                                artnet_vote_over, monkeypatch):
     calls = []
 
     def last_quarter(points, part_index, prob, command_point, k, min_points):
@@ -104,10 +79,11 @@ def test_predict_votes_over_the_kept_points_and_labels_the_rest(tiny_split, monk
         return np.asarray(part_index)[150:]
 
     monkeypatch.setattr(cart_infer, "split_by_type", last_quarter)
-    points, pi = _sample(tiny_split)
-    ans = _one_cluster_model({"vote.type_split": 16}, points, pi).predict(
+    s, cmds = first_test_command
+    points, pi = np.asarray(s.points, np.float32), int(cmds[0][0])
+    ans = one_cluster_cart({"vote.type_split": 16}, points, pi).predict(
         points, [(pi, 2)], ttsa=False)
-    plain = _one_cluster_model({}, points, pi).predict(points, [(pi, 2)], ttsa=False)
+    plain = one_cluster_cart({}, points, pi).predict(points, [(pi, 2)], ttsa=False)
     whole = plain.commands[0].part_index
     assert len(whole) == 200 and len(calls) == 1
     n, prob, command_point, k, min_points = calls[0]
@@ -116,19 +92,11 @@ def test_predict_votes_over_the_kept_points_and_labels_the_rest(tiny_split, monk
     a = ans.commands[0]
     np.testing.assert_array_equal(a.part_index, whole[150:])
     # The answer is Art-Net's vote over the kept points (Art-Net read the whole cluster).
-    model = _one_cluster_model({}, points, pi)
-    pts = torch.as_tensor(points)
-    mask = torch.zeros((1, 1, len(pts)), dtype=torch.bool)
-    mask[0, 0, torch.as_tensor(whole)] = True
-    with torch.no_grad():
-        out = model.artnet.decode(model.artnet.fuse(
-            model.artnet.point_features(pts.unsqueeze(0), mask), torch.tensor([[2]])))
-    _, axis, pivot, motion, _ = vote(out, 0, torch.as_tensor(whole[150:]), pts,
-                                     model.cfg.artnet.axis_loss == "sign_agnostic",
-                                     model.cfg.vote.axis, model.cfg.vote.motion)
-    np.testing.assert_allclose(a.axis, axis.numpy(), atol=1e-6)
-    np.testing.assert_allclose(a.pivot, pivot.numpy(), atol=1e-6)
-    assert a.motion == pytest.approx(float(motion), abs=1e-6)
+    axis, pivot, motion = artnet_vote_over(one_cluster_cart({}, points, pi), points, whole,
+                                           whole[150:])
+    np.testing.assert_allclose(a.axis, axis, atol=1e-6)
+    np.testing.assert_allclose(a.pivot, pivot, atol=1e-6)
+    assert a.motion == pytest.approx(motion, abs=1e-6)
     # The points left out are a part of their own, with their own state.
     assert (ans.point_part[whole[:150]] == 2).all() and (ans.point_part[whole[150:]] == 1).all()
     assert (plain.point_part[whole] == 1).all() and plain.point_part.max() == 1
@@ -136,7 +104,8 @@ def test_predict_votes_over_the_kept_points_and_labels_the_rest(tiny_split, monk
     assert ans.part_state[2] == pytest.approx(np.median(state[whole[:150]]))
 
 
-def test_predict_splits_by_type_before_the_hinge_split(tiny_split, monkeypatch):
+def test_predict_splits_by_type_before_the_hinge_split(first_test_command, one_cluster_cart,
+                                                       monkeypatch):
     seen = []
     monkeypatch.setattr(cart_infer, "split_by_type",
                         lambda points, part_index, *args: np.asarray(part_index)[50:])
@@ -146,22 +115,13 @@ def test_predict_splits_by_type_before_the_hinge_split(tiny_split, monkeypatch):
         return np.asarray(part_index)
 
     monkeypatch.setattr(cart_infer, "split_by_hinge", record)
-    points, pi = _sample(tiny_split)
-    ans = _one_cluster_model({"vote.type_split": 16, "vote.hinge_split": 0.45}, points,
+    s, cmds = first_test_command
+    points, pi = np.asarray(s.points, np.float32), int(cmds[0][0])
+    ans = one_cluster_cart({"vote.type_split": 16, "vote.hinge_split": 0.45}, points,
                              pi).predict(points, [(pi, 2)], ttsa=False)
     assert len(seen) == 1
     np.testing.assert_array_equal(seen[0], ans.commands[0].part_index)
     assert len(seen[0]) == 150
-
-
-def test_predict_does_not_split_by_type_when_off(tiny_split, monkeypatch):
-    def refuse(*args, **kwargs):
-        raise AssertionError("split_by_type must not be called")
-
-    monkeypatch.setattr(cart_infer, "split_by_type", refuse)
-    points, pi = _sample(tiny_split)
-    ans = _one_cluster_model({}, points, pi).predict(points, [(pi, 2)], ttsa=False)
-    assert len(ans.commands[0].part_index) == 200
 
 
 def test_type_split_setting_is_checked_and_off_by_default(cart_default_without):

@@ -175,9 +175,9 @@ def split_labels(clusters: Clusters, splits: list[tuple[np.ndarray, np.ndarray]]
     """The cluster labels (N,) with the points of each split part (``(cluster's points, kept
     points)``, ``vote.type_split`` and ``vote.hinge_split``) that were not kept given a new
     label, the next free one: a cluster whose points predict two joint types, or two hinges,
-    is two parts. ``conf`` and ``state`` (label ->
-    value) are updated in place: the new part takes its cluster's confidence and both parts'
-    states are re-voted from their own points (``Clusters.state_of``)."""
+    is two parts. ``conf`` and ``state`` (label -> value) are updated in place: the new part
+    takes its cluster's confidence and both parts' states are re-voted from their own points
+    (``Clusters.state_of``)."""
     labels = clusters.labels.copy()
     for whole, kept in splits:
         lab = int(labels[kept[0]])

@@ -320,6 +320,16 @@ class CartModel:
                               command_point, self.cfg.vote.hinge_split,
                               self.cfg.cluster.min_points)
 
+    def type_part(self, out: ArtOutput, c: int, part_index: np.ndarray, points: np.ndarray,
+                  command_point: int) -> np.ndarray:
+        """The points of ``part_index`` of the command point's joint type, by Art-Net's
+        per-point types ``out`` for command ``c`` on the cloud ``points`` (N, 3)
+        (:func:`baselines.cart.joint_split.split_by_type`, ``cfg.vote.type_split``)."""
+        idx = torch.as_tensor(part_index, device=self.device)
+        prob = torch.sigmoid(out.type_logit[0, c, idx]).cpu().numpy()
+        return split_by_type(points, part_index, prob, command_point, self.cfg.vote.type_split,
+                             self.cfg.cluster.min_points)
+
     def to_art_frame(self, v: torch.Tensor, yaw: float | None) -> torch.Tensor:
         """Vectors or points (..., 3) of the sample frame in Art-Net's frame: turned by
         ``-yaw`` about +z into the estimated object frame, or unchanged when ``yaw`` is None."""
@@ -358,6 +368,14 @@ class CartModel:
 
         parts, answers = [], []
         splits: list[tuple[np.ndarray, np.ndarray]] = []  # (cluster, kept) of split parts
+
+        def narrow(c: int, whole: np.ndarray, kept: np.ndarray):
+            """Command ``c``'s part narrowed from ``whole`` to ``kept`` (recorded for the
+            labels): (kept, its index tensor, the vote over it)."""
+            splits.append((whole, kept))
+            idx = torch.as_tensor(kept, device=self.device)
+            return kept, idx, vote_part(c, idx)
+
         pts_np_art = pts.cpu().numpy()
         static_art = pts_np_art[clusters.labels == 0]
         for c, (pi, k) in enumerate(commands):
@@ -365,22 +383,13 @@ class CartModel:
             idx = torch.as_tensor(idx_np, device=self.device)
             revolute, axis, pivot, motion, signs = vote_part(c, idx)
             if self.cfg.vote.type_split > 0:
-                kept = split_by_type(pts_np_art, idx_np,
-                                     torch.sigmoid(out.type_logit[0, c, idx]).cpu().numpy(),
-                                     int(pi), self.cfg.vote.type_split,
-                                     self.cfg.cluster.min_points)
+                kept = self.type_part(out, c, idx_np, pts_np_art, int(pi))
                 if len(kept) < len(idx_np):
-                    splits.append((idx_np, kept))
-                    idx_np = part_idx[c] = kept
-                    idx = torch.as_tensor(idx_np, device=self.device)
-                    revolute, axis, pivot, motion, signs = vote_part(c, idx)
+                    idx_np, idx, (revolute, axis, pivot, motion, signs) = narrow(c, idx_np, kept)
             if revolute and self.cfg.vote.hinge_split > 0:
                 kept = self.hinge_part(out, c, idx_np, pts, int(pi))
                 if len(kept) < len(idx_np):
-                    splits.append((idx_np, kept))
-                    idx_np = part_idx[c] = kept
-                    idx = torch.as_tensor(idx_np, device=self.device)
-                    revolute, axis, pivot, motion, signs = vote_part(c, idx)
+                    idx_np, idx, (revolute, axis, pivot, motion, signs) = narrow(c, idx_np, kept)
             parts.append(PartJoint(idx, revolute, axis, pivot if revolute else axis * 0,
                                    k / (self.K - 1), signs, self.cfg.vote.motion))
             art_motion = float(motion)

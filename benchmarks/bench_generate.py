@@ -61,7 +61,7 @@ def bench(
         path = out / f"{obj.object_id}-{renderer}.h5"
         t0 = time.perf_counter()
         with SplitWriter(path, split="train", K=3, num_points=points, has_after=True,
-                         generator_config={}) as w:
+                         track="canonical", generator_config={}) as w:
             for i in range(samples):
                 w.add(maker.make(np.random.default_rng(i), f"s/{i}", {}))
         dt = time.perf_counter() - t0

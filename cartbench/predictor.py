@@ -6,8 +6,9 @@ A method is a subclass of :class:`Predictor`. It sees each sample through an
 harness (:mod:`cartbench.harness`) reads the data file, builds the input views, seeds, batches,
 times and writes the prediction file; a method never opens a data file to predict.
 
-Frames and units are the data format's (``cartbench/data/README.md``): sample frame (object
-frame turned by an unknown yaw about +z, z up), lengths in D (rest bounding-box diagonal),
+Frames and units are the data format's (``cartbench/data/README.md``): sample frame (on the
+``canonical`` track the object frame itself, z up and front -x; on the ``rotated`` track the
+object frame turned by an unknown yaw about +z), lengths in D (rest bounding-box diagonal),
 angles in radians, states normalised to [0, 1], state node ``T_k`` at ``s = k / (K - 1)``.
 
 Registry: defining a subclass with a ``name`` registers it (``register=False`` in the class
@@ -27,6 +28,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from cartbench.errors import CartbenchError
+from cartbench.tracks import DEFAULT_TRACK
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from cartbench.data.sample import Command, SampleLabels
@@ -64,6 +66,7 @@ class InputSample:
     ``needs_labels = True`` run behind ``--allow-labels`` (oracles); None otherwise.
     ``row`` is the sample's row in the data file and ``seed`` the run's seed: use
     :meth:`rng` for per-sample randomness, which does not depend on batching or resuming.
+    ``track`` is the data's track (:mod:`cartbench.tracks`).
     """
 
     sample_id: str
@@ -76,6 +79,7 @@ class InputSample:
     after_points: np.ndarray | None = None
     labels: SampleLabels | None = None
     truth_commands: tuple[Command, ...] | None = None
+    track: str = DEFAULT_TRACK
 
     @property
     def num_points(self) -> int:

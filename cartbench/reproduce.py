@@ -121,6 +121,7 @@ def evaluate_methods(out: Path, files: dict[str, str], methods: Sequence[str], *
     ``{name: EvaluationResult}``."""
     from cartbench.evaluation import build_report, evaluate, write_json
     from cartbench.harness import predict
+    from cartbench.predictor import get_method
 
     results: dict[str, object] = {}
     for name in methods:
@@ -129,8 +130,9 @@ def evaluate_methods(out: Path, files: dict[str, str], methods: Sequence[str], *
         if _report_done(pred, report):
             say(f"      {name}: predicted and scored before ({report})")
         else:
-            r = predict(name, files["test_public"], pred, checkpoint=out / "runs" / _owner(name),
-                        device=device, progress=progress)
+            ckpt = out / "runs" / _owner(name) if get_method(name).trainable else None
+            r = predict(name, files["test_public"], pred, checkpoint=ckpt, device=device,
+                        progress=progress)
             say(f"      {name}: {r.num_samples} samples predicted in {r.seconds:.1f} s")
         res = evaluate(pred, files["test_private"])
         write_json(build_report(res), report)

@@ -5,6 +5,9 @@ JSON in every file (``generator_config``) so the file can be rebuilt exactly. Th
 ``cartbench-gen/N`` (:data:`GENERATOR_ID`) is bumped whenever the same configuration would give
 different bytes; a configuration of another id is refused by ``generate``.
 
+Every preset is on the ``canonical`` track (yaw 0, the paper's setting) unless ``track`` is
+changed (``cartbench generate --track rotated``; :mod:`cartbench.tracks`).
+
 Presets (sample counts are per category and split):
 
 - ``demo``: all nine categories, N = 1024, K = 3, 24 / 6 / 6 (train / val / test): the
@@ -14,6 +17,7 @@ Presets (sample counts are per category and split):
 - ``paper``: all nine, N = 8192, K = 3, 10,000 / 1,000 / 1,000: the paper's scale (Sec. 5).
 - ``unseen``: train/val on cabinet with revolute commands only, test on every oven and fridge
   instance, N = 2048, K = 3, 300 / 50 / 150: Table 3.
+- ``default-k5``, ``paper-k5``: ``default`` and ``paper`` with K = 5 state nodes (Fig. 7).
 """
 
 from __future__ import annotations
@@ -24,20 +28,24 @@ from dataclasses import dataclass, field
 
 from cartbench.categories import CATEGORIES, check_categories
 from cartbench.errors import CartbenchError
+from cartbench.tracks import DEFAULT_TRACK, check_track
 from generators.render.camera import CameraSettings
 
 #: Version history: 1, first; 2, points (and after-points) are stored in a seeded random order,
-#: not the renderer's pixel order, and public files withhold the yaw.
-GENERATOR_ID = "cartbench-gen/2"
+#: not the renderer's pixel order, and public files withhold the yaw; 3, the ``track`` setting
+#: replaces ``yaw_range_deg`` and the presets default to the canonical track (yaw 0).
+GENERATOR_ID = "cartbench-gen/3"
 SOURCES = ("builtin", "partnet-mobility", "shape2motion")
 SPLITS = ("train", "val", "test")
 
 
 @dataclass(frozen=True)
 class GeneratorConfig:
-    """All generator settings. Lengths in D, angles in degrees (``yaw_range_deg``)."""
+    """All generator settings. Lengths in D, angles in degrees."""
 
     preset: str = "default"
+    #: ``canonical`` (yaw 0: clouds in the object frame) or ``rotated`` (full-circle yaw).
+    track: str = DEFAULT_TRACK
     source: str = "builtin"
     #: Dataset root for partnet-mobility / shape2motion; the built-in library folder otherwise.
     source_root: str = ""
@@ -55,7 +63,6 @@ class GeneratorConfig:
     seed: int = 0
     commands_per_sample: int = 1
     min_part_points: int = 64
-    yaw_range_deg: tuple[float, float] = (-180.0, 180.0)
     #: Which joint types are commanded, per split (the unseen split trains on revolute only).
     command_joint_types: dict = field(
         default_factory=lambda: {s: ["revolute", "prismatic"] for s in SPLITS}
@@ -75,6 +82,7 @@ class GeneratorConfig:
     def validate(self) -> None:
         if self.source not in SOURCES:
             raise CartbenchError(f"expected source in {SOURCES}, got {self.source!r}")
+        check_track(self.track, where="generator setting track")
         check_categories(self.categories)
         for split, cats in self.split_categories.items():
             check_categories(cats, where=f"split_categories[{split}]")
@@ -106,7 +114,6 @@ class GeneratorConfig:
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["categories"] = list(self.categories)
-        d["yaw_range_deg"] = list(self.yaw_range_deg)
         return d
 
     def to_json(self) -> str:
@@ -121,8 +128,6 @@ class GeneratorConfig:
         d = dict(d)
         if "categories" in d:
             d["categories"] = tuple(d["categories"])
-        if "yaw_range_deg" in d:
-            d["yaw_range_deg"] = tuple(d["yaw_range_deg"])
         return cls(**d)
 
     def replace(self, **changes) -> GeneratorConfig:
@@ -161,7 +166,9 @@ def preset(name: str) -> GeneratorConfig:
             all_instances_to={"test": ["oven", "fridge"]},
             samples={"train": 300, "val": 50, "test": 150},
         )
+    if name in ("default-k5", "paper-k5"):
+        return preset(name.removesuffix("-k5")).replace(preset=name, K=5)
     raise CartbenchError(f"unknown preset {name!r}; expected one of {PRESETS}")
 
 
-PRESETS: tuple[str, ...] = ("demo", "default", "paper", "unseen")
+PRESETS: tuple[str, ...] = ("demo", "default", "paper", "unseen", "default-k5", "paper-k5")

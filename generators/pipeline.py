@@ -166,7 +166,7 @@ def run_shard(task: ShardTask) -> ShardResult:
         num_points=config.num_points,
         commands_per_sample=config.commands_per_sample,
         min_part_points=config.min_part_points,
-        yaw_range_deg=tuple(config.yaw_range_deg),
+        track=config.track,
         command_joint_types=tuple(config.command_joint_types[task.split]),
     )
     camera = CameraSettings.from_dict(config.camera)
@@ -191,6 +191,7 @@ def run_shard(task: ShardTask) -> ShardResult:
             K=config.K,
             num_points=config.num_points,
             has_after=True,
+            track=config.track,
             generator_config=config.to_dict(),
             generator_id=config.generator_id,
         ) as writer:
@@ -324,6 +325,7 @@ def merge_split(
         K=config.K,
         num_points=config.num_points,
         has_after=True,
+        track=config.track,
         generator_config=file_config(config, kind),
         generator_id=config.generator_id,
         kind=kind,

@@ -1,7 +1,10 @@
 """Make one benchmark sample of an object: states, commands, two rendered views, every label.
 
 Frames: the renderer returns points in the object frame; the sample is then turned by its yaw
-about +z into the sample frame, and every geometric label with it. Lengths in D, angles in rad.
+about +z into the sample frame, and every geometric label with it. The yaw is drawn on both
+tracks (so the two tracks of one seed share every other draw) and kept on the ``rotated`` track
+only; on the ``canonical`` track it is 0 and the sample frame is the object frame. Lengths in D,
+angles in rad.
 
 Re-draw rule (documented in generators/README.md): a view with fewer than N points is first
 rendered again from the same camera at ``sqrt(1.25 N / points)`` times the image size (at most
@@ -29,6 +32,7 @@ from cartbench.data.sample import (
     SampleLabels,
 )
 from cartbench.errors import CartbenchError
+from cartbench.tracks import DEFAULT_TRACK, ROTATED_YAW_RANGE_DEG
 from generators.articulation import ArticulatedObject, make_transform, rotation_about_axis
 from generators.render.camera import CameraSettings, sample_camera
 
@@ -48,7 +52,8 @@ class SampleSettings:
     num_points: int = 2048
     commands_per_sample: int = 1
     min_part_points: int = 64
-    yaw_range_deg: tuple[float, float] = (-180.0, 180.0)
+    #: ``canonical`` (yaw 0) or ``rotated`` (uniform full-circle yaw); cartbench.tracks.
+    track: str = DEFAULT_TRACK
     camera_redraws: int = 8
     state_redraws: int = 6
     #: Only command parts of these joint types (the unseen split trains on revolute doors).
@@ -201,8 +206,8 @@ class SampleMaker:
         part_a,
     ) -> Sample:
         st = self.settings
-        lo, hi = st.yaw_range_deg
-        yaw = math.radians(float(rng.uniform(lo, hi)))
+        drawn = math.radians(float(rng.uniform(*ROTATED_YAW_RANGE_DEG)))
+        yaw = drawn if st.track == "rotated" else 0.0
         T = yaw_transform(yaw)
         R = T[:3, :3]
         pts_b = (pts_b @ R.T).astype(np.float32)

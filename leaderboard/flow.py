@@ -27,6 +27,7 @@ from datetime import datetime
 from pathlib import Path
 
 from cartbench.errors import CartbenchError
+from cartbench.tracks import UNRECORDED_TRACK
 from leaderboard import rules
 from leaderboard.columns import rank_order
 from leaderboard.scoring import redact, score
@@ -58,6 +59,8 @@ class BoardConfig:
     labels_fingerprint: str
     daily_quota: int
     max_bytes: int
+    #: The track of the board's test split; every scored row answered this track.
+    track: str
 
 
 def _labels_info(path: Path):
@@ -110,6 +113,7 @@ class Board:
             {
                 "labels_path": str(labels_path),
                 "labels_fingerprint": info.fingerprint,
+                "labels_track": info.track,
                 "labels_num_samples": str(info.num_samples),
                 "daily_quota": str(rules.check_quota(daily_quota)),
                 "max_bytes": str(rules.check_max_bytes(max_bytes)),
@@ -126,7 +130,7 @@ class Board:
             )
         return BoardConfig(
             Path(s["labels_path"]), s["labels_fingerprint"], int(s["daily_quota"]),
-            int(s["max_bytes"]),
+            int(s["max_bytes"]), s.get("labels_track", UNRECORDED_TRACK),
         )  # fmt: skip
 
     def _labels(self, cfg: BoardConfig, override: str | os.PathLike | None) -> Path:
@@ -274,19 +278,21 @@ class Board:
         inputs = DataInputs.from_file(labels_path)
         # Only inputs (ids, N, command counts, fingerprint) are used; no path reaches a message.
         inputs = DataInputs(
-            inputs.sample_ids, inputs.command_count, inputs.num_points, inputs.fingerprint, None
+            inputs.sample_ids, inputs.command_count, inputs.num_points, inputs.fingerprint,
+            inputs.track, None,
         )
         rep = validate_against(stored, inputs)
         messages = [
             Message(m.level, m.field, redact(m.text, labels_path), m.sample_id)
             for m in rep.messages
         ]
-        attrs = {"settings": "{}", "data_fingerprint": None}
+        attrs = {"settings": "{}", "data_fingerprint": None, "track": None}
         if rep.ok:
             with open_predictions(stored) as p:
                 attrs = {
                     "settings": json.dumps(p.info.settings, sort_keys=True),
                     "data_fingerprint": p.info.data_fingerprint,
+                    "track": p.info.data_track,
                 }
         return messages, attrs, rep.ok
 

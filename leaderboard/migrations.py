@@ -8,6 +8,8 @@ upgraded step by step to :data:`LATEST`. A database newer than this code is refu
 - v1: settings, teams, submissions, messages.
 - v2: submissions.withdrawn; results (one value per published column), reports (the scored
   report as JSON), sample_rows (per-sample metric rows).
+- v3: submissions.track (the track the predictions were made on; NULL for a file refused before
+  it was read, ``rotated`` for rows scored before tracks were recorded).
 """
 
 from __future__ import annotations
@@ -95,7 +97,13 @@ def _v2(conn: Connection) -> None:
     md.create_all(conn, tables=[md.tables[t] for t in ("results", "reports", "sample_rows")])
 
 
-MIGRATIONS: tuple[Callable[[Connection], None], ...] = (_v1, _v2)
+def _v3(conn: Connection) -> None:
+    conn.execute(sa.text("ALTER TABLE submissions ADD COLUMN track VARCHAR(16)"))
+    # Every row scored before tracks were recorded answered a full-circle-yaw split.
+    conn.execute(sa.text("UPDATE submissions SET track = 'rotated' WHERE status = 'scored'"))
+
+
+MIGRATIONS: tuple[Callable[[Connection], None], ...] = (_v1, _v2, _v3)
 LATEST = len(MIGRATIONS)
 
 _VERSION = sa.Table(

@@ -42,6 +42,7 @@ class Entry:
     paper_url: str | None
     code_url: str | None
     day: str
+    track: str
     values: dict[str, float | None]
 
 
@@ -54,7 +55,8 @@ def entries(board) -> list[Entry]:
     for rank, i in enumerate(order, 1):
         s, v = rows[i]
         out.append(
-            Entry(rank, i, s.team, s.method, s.description or "", s.paper_url, s.code_url, s.day, v)
+            Entry(rank, i, s.team, s.method, s.description or "", s.paper_url, s.code_url, s.day,
+                  s.track or "?", v)
         )
     return out
 
@@ -146,15 +148,15 @@ def _html_entries(items: list[Entry]) -> str:
         rows.append(
             f'<tr data-order="{e.rank - 1}"><td class="num" data-v="{e.rank}">{e.rank}</td>'
             f'<td class="num" data-v="{e.id}">{e.id}</td><td>{_e(e.team)}</td>'
-            f"<td>{_e(e.method)}</td><td>{_e(e.day)}</td><td>{links}</td>"
+            f"<td>{_e(e.method)}</td><td>{_e(e.track)}</td><td>{_e(e.day)}</td><td>{links}</td>"
             f'<td><div class="desc">{_e(e.description)}</div></td></tr>'
         )
     return (
         '<section id="entries">\n<h2>Submissions</h2>\n<table class="board" data-table="entries">\n'
         '<thead><tr><th data-sortable data-better="lower">Rank</th>'
         '<th data-sortable data-better="lower">ID</th><th data-sortable data-type="text">Team</th>'
-        '<th data-sortable data-type="text">Method</th><th>Submitted (UTC)</th><th>Links</th>'
-        "<th>Description</th></tr></thead>\n<tbody>\n"
+        '<th data-sortable data-type="text">Method</th><th>Track</th><th>Submitted (UTC)</th>'
+        "<th>Links</th><th>Description</th></tr></thead>\n<tbody>\n"
         + "\n".join(rows)
         + "\n</tbody>\n</table>\n</section>"
     )
@@ -178,7 +180,8 @@ def render_html(items: list[Entry], info: dict) -> str:
         parts.append(_html_table(t, items, paper))
     parts.append(_html_entries(items))
     summary = (
-        f'<p class="note">Test split fingerprint {_e(info["fingerprint"])}, '
+        f'<p class="note">Track {_e(info["track"])}; test split fingerprint '
+        f'{_e(info["fingerprint"])}, '
         f"{_e(str(info['num_samples']))} samples; {len(items)} scored submissions, ranked by "
         "Table 1 average axis-direction error (then revolute motion error, then the earlier "
         f"submission). Click a header to sort. {_e(REFERENCE_NOTE)}</p>"
@@ -237,7 +240,8 @@ def render_markdown(items: list[Entry], info: dict) -> str:
     out = [
         f"# {TITLE}",
         "",
-        f"Test split fingerprint `{info['fingerprint']}`, {info['num_samples']} samples; "
+        f"Track {info['track']}; test split fingerprint `{info['fingerprint']}`, "
+        f"{info['num_samples']} samples; "
         f"{len(items)} scored submissions, ranked by Table 1 average axis-direction error (then "
         "revolute motion error, then the earlier submission). Arrows: \u2193 lower is better, "
         f"\u2191 higher is better. {REFERENCE_NOTE}",
@@ -249,15 +253,16 @@ def render_markdown(items: list[Entry], info: dict) -> str:
                     "scored on the unseen-category split only."]  # fmt: skip
             continue
         out.append(_md_table(t, items, paper))
-    out += ["", "### Submissions", "", "| Rank | ID | Team | Method | Submitted (UTC) | Links | "
-            "Description |", "|---:|---:|---|---|---|---|---|"]  # fmt: skip
+    out += ["", "### Submissions", "", "| Rank | ID | Team | Method | Track | Submitted (UTC) | "
+            "Links | Description |", "|---:|---:|---|---|---|---|---|---|"]  # fmt: skip
     for e in items:
         links = " ".join(
             _md_link(u, label) for u, label in ((e.paper_url, "paper"), (e.code_url, "code"))
             if safe_url(u)
         )  # fmt: skip
         out.append(
-            f"| {e.rank} | {e.id} | {md_text(e.team)} | {md_text(e.method)} | {e.day} | {links} | "
+            f"| {e.rank} | {e.id} | {md_text(e.team)} | {md_text(e.method)} | {e.track} | "
+            f"{e.day} | {links} | "
             f"{md_text(e.description)} |"
         )
     return "\n".join(out) + "\n"
@@ -267,7 +272,8 @@ def render(board, out_dir: str | os.PathLike) -> list[Path]:
     """Write ``index.html`` and ``leaderboard.md`` of ``board`` into ``out_dir``."""
     cfg = board.config()
     s = board.store.settings()
-    info = {"fingerprint": cfg.labels_fingerprint, "num_samples": s.get("labels_num_samples", "?")}
+    info = {"fingerprint": cfg.labels_fingerprint, "track": cfg.track,
+            "num_samples": s.get("labels_num_samples", "?")}
     items = entries(board)
     out = Path(out_dir)
     written = []

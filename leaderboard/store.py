@@ -53,6 +53,7 @@ SUBMISSIONS = sa.Table(
     sa.Column("status", sa.String(16)),
     sa.Column("status_at", sa.String(32)),
     sa.Column("withdrawn", sa.Boolean),
+    sa.Column("track", sa.String(16)),
 )  # fmt: skip
 MESSAGES = sa.Table(
     "messages", md,

@@ -102,7 +102,7 @@ def write(path, kind="full", n=5, seed=0, **kw):
         has_after=True,
         generator_config={"preset": "unit"},
         kind=kind,
-        **kw,
+        **{"track": "canonical", **kw},
     ) as w:
         for i in range(n):
             s = make_sample(i, rng, n_commands=1 + i % 2)
@@ -176,7 +176,8 @@ def test_interrupted_write_leaves_no_file(tmp_path):
     with (
         pytest.raises(RuntimeError),
         SplitWriter(
-            path, split="train", K=3, num_points=N, has_after=True, generator_config={}
+            path, split="train", K=3, num_points=N, has_after=True, track="canonical",
+            generator_config={}
         ) as w,
     ):
         w.add(make_sample(0, rng))
@@ -187,7 +188,8 @@ def test_interrupted_write_leaves_no_file(tmp_path):
 def test_bad_samples_are_refused_with_the_sample_named(tmp_path):
     rng = np.random.default_rng(0)
     with SplitWriter(
-        tmp_path / "y.h5", split="train", K=3, num_points=N, has_after=True, generator_config={}
+        tmp_path / "y.h5", split="train", K=3, num_points=N, has_after=True, track="canonical",
+            generator_config={}
     ) as w:
         s = make_sample(0, rng)
         s.points = s.points[:10]
@@ -207,6 +209,7 @@ def test_bad_samples_are_refused_with_the_sample_named(tmp_path):
             K=1,
             num_points=N,
             has_after=False,
+            track="canonical",
             generator_config={},
         )
 

@@ -39,6 +39,15 @@ def generated(tmp_path_factory):
     return out, report
 
 
+@pytest.fixture(scope="module", params=["canonical", "rotated"])
+def generated_on_each_track(request, generated, tmp_path_factory):
+    """``generated`` (canonical, the default) and the same configuration on the rotated track."""
+    if request.param == "canonical":
+        return generated
+    out = tmp_path_factory.mktemp("gen-rotated")
+    return out, generate(tiny_config(track="rotated"), out, progress=False)
+
+
 def _part_mesh(obj, cfg, part_links, yaw_T):
     meshes = obj.posed_meshes(cfg)
     m = trimesh.util.concatenate([meshes[name] for name in part_links if name in meshes])
@@ -78,8 +87,8 @@ def test_instance_splits_are_disjoint(generated):
     assert not objects["val"] & objects["test"]
 
 
-def test_labels_agree_with_the_geometry(generated):
-    out, _ = generated
+def test_labels_agree_with_the_geometry(generated_on_each_track):
+    out, _ = generated_on_each_track
     library = out / "library" / "partnet-mobility"
     checked_motion = 0
     with open_split(out / "train.h5") as f:
@@ -206,9 +215,9 @@ def test_points_are_not_in_the_renderers_pixel_order(generated):
 
 
 def test_a_config_of_another_generator_version_is_refused(tmp_path):
-    with pytest.raises(CartbenchError, match="expected a configuration for cartbench-gen/2.*"
-                                             "cartbench-gen/1"):
-        generate(tiny_config(generator_id="cartbench-gen/1"), tmp_path / "o", progress=False)
+    with pytest.raises(CartbenchError, match="expected a configuration for cartbench-gen/3.*"
+                                             "cartbench-gen/2"):
+        generate(tiny_config(generator_id="cartbench-gen/2"), tmp_path / "o", progress=False)
 
 
 def test_rerun_with_other_config_in_same_folder_is_refused(generated):

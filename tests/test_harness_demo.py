@@ -57,8 +57,9 @@ def test_run_methods(tiny_split, tmp_path, capsys):
     assert "skip test-not-ready: learns, no checkpoint" in out
     # A method trained here by its demo recipe is marked as such in the summary and footnoted.
     assert "test-demo-learner *" in out and "not the method's accuracy" in out
-    assert "=== oracle (oracle) ===" in out and "Table 1: articulation errors" in out
-    assert "Table 2: part segmentation" in out
+    assert "=== oracle (oracle) ===" in out
+    assert "Table 1 (canonical track): articulation errors" in out
+    assert "Table 2 (canonical track): part segmentation" in out
     row = next(line for line in out.splitlines() if line.startswith("oracle (oracle)"))
     assert row.split()[2:] == ["0.00", "0.000", "0.00", "0.000", "100.0", "100.0", "100.0",
                                "100.0"]

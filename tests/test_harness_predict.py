@@ -103,6 +103,7 @@ def _no_after_copy(src, dst):
 
     with open_split(src) as f, SplitWriter(
         dst, split=f.info.split, K=f.info.K, num_points=f.info.num_points, has_after=False,
+        track=f.info.track,
         generator_config=f.info.generator_config,
     ) as w:
         for i in range(len(f)):

@@ -133,9 +133,17 @@ def test_checkpoint_checks(tiny_split, tmp_path):
     with pytest.raises(CartbenchError, match="trained for K = 5 .* has K = 3"):
         predict(MeanMotion, tiny_split["test_public"], tmp_path / "p.h5", checkpoint=out,
                 progress=False)
-    meta["format_version"] = 9
+    meta["K"] = 3
+    meta["track"] = "rotated"
     meta_path.write_text(json.dumps(meta))
-    with pytest.raises(CartbenchError, match="checkpoint format version 1, got 9"):
+    with pytest.raises(CartbenchError, match="checkpoint .* was made on the 'rotated' track, but "
+                                             ".* is on the 'canonical' track"):
+        predict(MeanMotion, tiny_split["test_public"], tmp_path / "p.h5", checkpoint=out,
+                progress=False)
+    meta["format_version"] = 1
+    del meta["track"]
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(CartbenchError, match="checkpoint format version 2, got 1; retrain"):
         predict(MeanMotion, tiny_split["test_public"], tmp_path / "p.h5", checkpoint=out,
                 progress=False)
     with pytest.raises(CartbenchError, match="expected a checkpoint folder"):

@@ -56,11 +56,11 @@ def _n_submissions(b: Board) -> int:
 def test_fresh_database_is_at_latest_and_newer_is_refused(tmp_path):
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
     s = Store(url)
-    assert s.version == migrations.LATEST == 2
+    assert s.version == migrations.LATEST == 3
     with s.engine.begin() as c:
         c.execute(sa.text("UPDATE schema_version SET version = :v"), {"v": migrations.LATEST + 1})
     s.close()
-    with pytest.raises(CartbenchError, match=r"schema version at most 2.*got 3.*newer"):
+    with pytest.raises(CartbenchError, match=r"schema version at most 3.*got 4.*newer"):
         Store(url)
 
 
@@ -79,9 +79,10 @@ def test_upgrade_from_v1_keeps_rows(tmp_path):
         )
     eng.dispose()
     s = Store(url)
-    assert s.version == 2
+    assert s.version == 3
     row = s.submission(1)
-    assert (row.method, row.withdrawn, row.status) == ("m", False, "scored")
+    # A row scored before tracks were recorded answered the full-circle-yaw (rotated) track.
+    assert (row.method, row.withdrawn, row.status, row.track) == ("m", False, "scored", "rotated")
     s.store_results(1, {"t1_axis.avg": 1.5}, {"k": 1}, [], "now")
     assert s.results(1) == {"t1_axis.avg": 1.5}
     assert s.report(1) == {"k": 1}

@@ -46,7 +46,7 @@ def write_pred(
         info = d.info
         if fingerprint is not None:
             info = type("Info", (), {"fingerprint": fingerprint, "num_points": info.num_points,
-                                     "split": info.split})()  # fmt: skip
+                                     "split": info.split, "track": info.track})()  # fmt: skip
         with PredictionWriter(out, info, method=method, settings={"seed": seed}) as w:
             for s in d:
                 cmds = []

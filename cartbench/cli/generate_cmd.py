@@ -33,7 +33,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--preset",
         default="default",
-        help="named configuration: demo, default, paper, unseen (default: default)",
+        help="named configuration: demo, default, paper, unseen, default-k5, paper-k5 "
+        "(default: default)",
+    )
+    p.add_argument(
+        "--track",
+        choices=("canonical", "rotated"),
+        default=None,
+        help="canonical: yaw 0, clouds in the object frame (the paper's setting, every preset's "
+        "default); rotated: a full-circle yaw per sample",
     )
     p.add_argument(
         "--source",
@@ -93,6 +101,8 @@ def resolve_config(args: argparse.Namespace):
             changes["source_root"] = rest[0]
     if args.categories:
         changes["categories"] = tuple(args.categories)
+    if args.track is not None:
+        changes["track"] = args.track
     if args.K is not None:
         changes["K"] = args.K
     if args.points is not None:

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 NAME = "info"
-HELP = "counts per category and split, K, N, format version, fingerprint, generator settings"
+HELP = "track, counts per category and split, K, N, format version, fingerprint, settings"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -36,6 +36,15 @@ def describe(path: Path) -> dict:
     return d
 
 
+def track_line(d: dict) -> str:
+    """The track, and why when the file records none."""
+    if d["track_recorded"]:
+        return {"canonical": "canonical (yaw 0: clouds in the object frame, the paper's setting)",
+                "rotated": "rotated (full-circle yaw about +z)"}[d["track"]]
+    return (f"{d['track']} (not recorded: the file predates tracks, when every preset drew a "
+            "full-circle yaw)")
+
+
 def run(args: argparse.Namespace) -> int:
     from cartbench.errors import CartbenchError
 
@@ -59,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
             f"{d['num_commands']} commands, K = {d['K']}, N = {d['num_points']} points, "
             f"after-observation: {'yes' if d['has_after'] else 'no'}"
         )
+        print(f"  track {track_line(d)}")
         print(f"  fingerprint {d['fingerprint']}")
         print(
             f"  generator {d['generator_id']}: preset {cfg.get('preset')}, source "

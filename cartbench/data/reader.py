@@ -24,6 +24,7 @@ from cartbench.data.sample import (
 from cartbench.data.schema import FILE_KINDS, FORMAT_NAME, FORMAT_VERSION, TABLES
 from cartbench.errors import DataFormatError
 from cartbench.h5io import open_readable, read_column
+from cartbench.tracks import TRACKS, UNRECORDED_TRACK
 
 REGENERATE_HINT = (
     "regenerate it with this cartbench version: `cartbench generate --preset <name> --out DIR` "
@@ -42,6 +43,9 @@ class SplitInfo:
     K: int
     num_points: int
     has_after: bool
+    #: ``canonical`` or ``rotated``; ``rotated`` when the file records none (``track_recorded``).
+    track: str
+    track_recorded: bool
     num_samples: int
     generator_id: str
     generator_config: dict
@@ -58,6 +62,8 @@ class SplitInfo:
             "K": self.K,
             "num_points": self.num_points,
             "has_after": self.has_after,
+            "track": self.track,
+            "track_recorded": self.track_recorded,
             "num_samples": self.num_samples,
             "generator_id": self.generator_id,
             "generator_config": self.generator_config,
@@ -88,6 +94,10 @@ def read_info(path: str | os.PathLike, h5: h5py.File) -> SplitInfo:
     kind = _str(attrs.get("kind", ""))
     if kind not in FILE_KINDS:
         raise DataFormatError(f"{p}: expected kind in {FILE_KINDS}, got {kind!r}")
+    track_recorded = "track" in attrs
+    track = _str(attrs["track"]) if track_recorded else UNRECORDED_TRACK
+    if track not in TRACKS:
+        raise DataFormatError(f"{p}: expected attribute track in {TRACKS}, got {track!r}")
     try:
         config = json.loads(_str(attrs.get("generator_config", "{}")))
     except json.JSONDecodeError as exc:
@@ -100,6 +110,8 @@ def read_info(path: str | os.PathLike, h5: h5py.File) -> SplitInfo:
         K=int(attrs["K"]),
         num_points=int(attrs["num_points"]),
         has_after=bool(attrs["has_after"]),
+        track=track,
+        track_recorded=track_recorded,
         num_samples=int(attrs["num_samples"]),
         generator_id=_str(attrs.get("generator_id", "")),
         generator_config=config,

@@ -25,6 +25,7 @@ from cartbench.data.schema import (
 )
 from cartbench.errors import CartbenchError, DataFormatError
 from cartbench.h5io import AtomicTableFile
+from cartbench.tracks import check_track
 
 #: Inputs hashed into the fingerprint, in this order (README: "Fingerprint").
 FINGERPRINT_SECTIONS = (
@@ -40,8 +41,8 @@ FINGERPRINT_SECTIONS = (
 class Fingerprint:
     """Incremental SHA-256 over the input sections; identical for full, public, private files."""
 
-    def __init__(self, K: int, num_points: int) -> None:
-        self._header = f"{FORMAT_NAME}/{FORMAT_VERSION};K={K};N={num_points}".encode()
+    def __init__(self, K: int, num_points: int, track: str) -> None:
+        self._header = f"{FORMAT_NAME}/{FORMAT_VERSION};K={K};N={num_points};track={track}".encode()
         self._sections = {name: hashlib.sha256() for name in FINGERPRINT_SECTIONS}
 
     def update(self, section: str, value) -> None:
@@ -61,8 +62,9 @@ class Fingerprint:
 class SplitWriter:
     """Append samples to a new split file.
 
-    ``SplitWriter(path, split=..., K=..., num_points=..., has_after=..., generator_config=...,
-    kind="full")``; ``add(sample)`` per sample; ``close()`` seals it. As a context manager it
+    ``SplitWriter(path, split=..., K=..., num_points=..., has_after=..., track=...,
+    generator_config=..., kind="full")``; ``add(sample)`` per sample; ``close()`` seals it.
+    ``track`` is ``canonical`` or ``rotated`` (:mod:`cartbench.tracks`). As a context manager it
     seals on success and deletes the temporary file on an exception.
     """
 
@@ -74,6 +76,7 @@ class SplitWriter:
         K: int,
         num_points: int,
         has_after: bool,
+        track: str,
         generator_config: dict,
         kind: str = "full",
         generator_id: str = "",
@@ -82,6 +85,7 @@ class SplitWriter:
             raise CartbenchError(f"expected file kind in {FILE_KINDS}, got {kind!r}")
         if K < 2:
             raise CartbenchError(f"expected K >= 2 state nodes, got K = {K}")
+        self.track = check_track(track, where=f"{path}: track")
         self.path = Path(path)
         self.kind, self.K, self.num_points, self.has_after = (
             kind,
@@ -99,12 +103,13 @@ class SplitWriter:
         attrs["K"] = self.K
         attrs["num_points"] = self.num_points
         attrs["has_after"] = bool(has_after)
+        attrs["track"] = self.track
         attrs["generator_id"] = generator_id
         attrs["generator_config"] = json.dumps(generator_config, sort_keys=True)
         attrs["cartbench_version"] = __version__
         attrs["complete"] = False
         self._ids: set[str] = set()
-        self._fingerprint = Fingerprint(self.K, self.num_points)
+        self._fingerprint = Fingerprint(self.K, self.num_points, self.track)
 
     # -- appending ---------------------------------------------------------------------
     def _check(self, s: Sample) -> None:

@@ -62,6 +62,7 @@ def evaluate(
             np.asarray(samples_tab["command_count"], np.int64),
             data.info.num_points,
             data.info.fingerprint,
+            data.info.track,
             Path(data_path),
         )
         report = validate_against(pred_path, inputs)
@@ -101,6 +102,7 @@ def evaluate(
             "joint_type": jt_name,
             "column": [f"{j}/{c}" for j, c in zip(jt_name, cats[srow], strict=True)],
             "part_id": np.asarray(cmds["part_id"], np.int64),
+            "target_node": np.asarray(cmds["target_node"], np.int64),
             "motion_gt": np.asarray(cmds["motion"], np.float64),
             **{k: v for k, v in command.items() if k != "sign"},
         }

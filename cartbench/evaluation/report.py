@@ -42,6 +42,11 @@ def _short(col: str) -> str:
     return f"{'rev' if jt == 'revolute' else 'pri'}/{cat}"
 
 
+def _track(result: EvaluationResult) -> str:
+    """The data's track as it appears in every table title."""
+    return f"{result.data_info.get('track', '?')} track"
+
+
 def render_table1(result: EvaluationResult, t1: dict, paper: bool) -> str:
     cols = t1["columns"]
     header = ["Table 1 row (unit)", *(_short(c) for c in cols), "Avg"]
@@ -91,7 +96,8 @@ def render_table1(result: EvaluationResult, t1: dict, paper: bool) -> str:
         ]
     )
     return _grid(
-        "Table 1: articulation errors (mean over commands; lengths in D, angles in deg)",
+        f"Table 1 ({_track(result)}): articulation errors (mean over commands; lengths in D, "
+        "angles in deg)",
         header,
         rows,
     )
@@ -121,7 +127,7 @@ def render_table2(result: EvaluationResult, t2: dict, paper: bool) -> str:
                     pv = [values[idx[c]] if c in idx else None for c in cols]
                     # The paper prints no Avg for Table 2.
                     rows.append([f"  paper: {method}", *(_fmt(v, "%") for v in pv), DASH])
-    return _grid("Table 2: part segmentation (per category)", header, rows)
+    return _grid(f"Table 2 ({_track(result)}): part segmentation (per category)", header, rows)
 
 
 def render_table3(result: EvaluationResult, t3: dict, paper: bool) -> str:
@@ -142,7 +148,23 @@ def render_table3(result: EvaluationResult, t3: dict, paper: bool) -> str:
                         ),
                     ]
                 )
-    return _grid("Table 3: unseen categories (revolute commands)", header, rows)
+    return _grid(f"Table 3 ({_track(result)}): unseen categories (revolute commands)", header,
+                 rows)
+
+
+def render_by_state_node(result: EvaluationResult, nodes: dict) -> str:
+    """Errors per target state node (the layout of Fig. 7 when K = 5)."""
+    header = ["target node k", "commands (n)", "rev motion mean (deg)", "rev motion median (deg)",
+              f"rev within {tb.FIGURE7_WITHIN_DEG:g} deg (%)", "pri motion mean (D)"]
+    rows = []
+    for k, r in nodes["rows"].items():
+        rows.append([f"T_{k} (s = {int(k)}/{nodes['K'] - 1})", str(r["commands"]),
+                     _fmt(r["motion_revolute_deg"], "deg"),
+                     _fmt(r["motion_revolute_median_deg"], "deg"),
+                     _fmt(r["within_2deg_pct"], "%"), _fmt(r["motion_prismatic_D"], "D")])
+    title = (f"State nodes ({_track(result)}, K = {nodes['K']}; Fig. 7 when K = 5): motion "
+             "error by target node")
+    return _grid(title, header, rows)
 
 
 def _penalised_line(result: EvaluationResult) -> str:
@@ -158,8 +180,8 @@ def render_text(
     d = result.data_info
     head = [
         f"method: {result.method}  settings: {json.dumps(result.settings, sort_keys=True)}",
-        f"data: {d.get('file')} (split {d.get('split')}, {d.get('num_samples')} samples, "
-        f"fingerprint {d.get('fingerprint')})",
+        f"data: {d.get('file')} ({_track(result)}, split {d.get('split')}, K = {d.get('K')}, "
+        f"{d.get('num_samples')} samples, fingerprint {d.get('fingerprint')})",
         f"metric config: {result.metric_config['name']}  cartbench {result.cartbench_version}",
         "lengths in D = rest bounding-box diagonal; '-' = no samples; "
         "paper lengths are in the paper's units"
@@ -171,6 +193,7 @@ def render_text(
         "\n".join(head),
         render_table1(result, tb.table1(result), paper),
         render_table2(result, tb.table2(result), paper),
+        render_by_state_node(result, tb.by_state_node(result)),
     ]
     if table3 or (table3 is None and tb.wants_table3(result)):
         out.append(render_table3(result, tb.table3(result), paper))
@@ -205,6 +228,7 @@ def build_report(result: EvaluationResult, *, table3: bool | None = None) -> dic
             k: result.data_info.get(k)
             for k in (
                 "file",
+                "track",
                 "fingerprint",
                 "split",
                 "kind",
@@ -220,6 +244,7 @@ def build_report(result: EvaluationResult, *, table3: bool | None = None) -> dic
         "validation_warnings": len(result.validation.warnings),
         "table1": tb.table1(result),
         "table2": tb.table2(result),
+        "by_state_node": tb.by_state_node(result),
         "overall": {
             "samples": int(len(result.samples)),
             "commands": int(len(result.commands)),

@@ -137,6 +137,33 @@ def table3(result: EvaluationResult) -> dict:
     }
 
 
+#: Fig. 7's reading: a revolute command whose state lands within this many degrees of the node.
+FIGURE7_WITHIN_DEG = 2.0
+
+
+def by_state_node(result: EvaluationResult) -> dict:
+    """Per target node k (Fig. 7 for K = 5): commands, revolute motion error (mean and median,
+    deg; the angle between the manipulated and the true state), the share of revolute commands
+    within :data:`FIGURE7_WITHIN_DEG` (%), and prismatic motion error (mean, D)."""
+    cmd = result.commands
+    K = int(result.data_info.get("K", int(cmd["target_node"].max()) + 1 if len(cmd) else 0))
+    rows = {}
+    for k in range(K):
+        g = cmd[cmd["target_node"] == k]
+        rev = g[g["joint_type"] == "revolute"]["motion_error"].astype(np.float64)
+        pri = g[g["joint_type"] == "prismatic"]["motion_error"].astype(np.float64)
+        rows[str(k)] = {
+            "commands": int(len(g)),
+            "revolute_commands": int(len(rev)),
+            "motion_revolute_deg": _mean(rev),
+            "motion_revolute_median_deg": float(np.median(rev)) if len(rev) else None,
+            "within_2deg_pct": 100.0 * float((rev <= FIGURE7_WITHIN_DEG).mean())
+            if len(rev) else None,
+            "motion_prismatic_D": _mean(pri),
+        }
+    return {"K": K, "rows": rows}
+
+
 def penalised_counts(result: EvaluationResult) -> dict[str, dict[str, int]]:
     """Per category: samples, penalised samples (any penalty), unanswered samples."""
     smp = result.samples

@@ -2,8 +2,9 @@
 
 A checkpoint is a folder::
 
-    <ckpt>/meta.json   {"format": "cartbench-checkpoint", "format_version": 1, "method": NAME,
-                        "K": K, "num_points": N, "train_fingerprint": "sha256:...",
+    <ckpt>/meta.json   {"format": "cartbench-checkpoint", "format_version": 2, "method": NAME,
+                        "K": K, "track": "canonical" | "rotated", "num_points": N,
+                        "train_fingerprint": "sha256:...",
                         "val_fingerprint": "sha256:..." | null, "config": {...},
                         "epoch": E, "step": S, "seed": SEED, "seconds": T,
                         "cartbench_version": "..."}
@@ -13,7 +14,9 @@ It is written under a hidden temporary name and renamed into place, so a folder 
 ``meta.json`` is always complete. A training folder holds ``checkpoints/step-XXXXXXXX/`` (one
 per ``TrainRun.checkpoint`` call), ``checkpoints/latest.json`` (the newest one's name) and
 ``final/`` (after training ends); ``predict --checkpoint`` accepts the training folder (its
-``final``, else its latest checkpoint) or a checkpoint folder.
+``final``, else its latest checkpoint) or a checkpoint folder. A checkpoint predicts only on data
+of the K and the track it was trained on. Version 2 added ``track``; a version-1 checkpoint is
+refused with a message to retrain.
 """
 
 from __future__ import annotations
@@ -26,10 +29,11 @@ from pathlib import Path
 
 from cartbench import __version__
 from cartbench.errors import CartbenchError
+from cartbench.tracks import refuse_cross_track
 
 FORMAT_NAME = "cartbench-checkpoint"
-FORMAT_VERSION = 1
-REQUIRED = ("method", "K", "num_points", "train_fingerprint", "config", "epoch", "step")
+FORMAT_VERSION = 2
+REQUIRED = ("method", "K", "track", "num_points", "train_fingerprint", "config", "epoch", "step")
 
 
 @dataclass(frozen=True)
@@ -50,6 +54,7 @@ class Checkpoint:
             "method": self.meta["method"],
             "epoch": self.meta["epoch"],
             "step": self.meta["step"],
+            "track": self.meta["track"],
             "train_fingerprint": self.meta["train_fingerprint"],
         }
 
@@ -124,14 +129,16 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
                          "folder written by `cartbench train`, got neither")
 
 
-def check_compatible(ckpt: Checkpoint, method: str, K: int, data_path: Path,
+def check_compatible(ckpt: Checkpoint, method: str, K: int, track: str, data_path: Path,
                      also: str | None = None) -> None:
     """Refuse a checkpoint of another method (``also`` names one more accepted method), or one
-    trained for another K."""
+    trained for another K or on another track."""
     accepted = [m for m in (method, also) if m]
     if ckpt.meta["method"] not in accepted:
         raise CartbenchError(f"{ckpt.path}: a checkpoint of method {ckpt.meta['method']!r}, "
                              f"expected one of {', '.join(map(repr, accepted))}")
     if int(ckpt.meta["K"]) != int(K):
         raise CartbenchError(f"{ckpt.path}: trained for K = {ckpt.meta['K']} state nodes, but "
-                             f"{data_path} has K = {K}")
+                             f"{data_path} has K = {K}; train one on K = {K} data")
+    refuse_cross_track(str(ckpt.meta["track"]), track, what=f"checkpoint {ckpt.path}",
+                       against_what=str(data_path))

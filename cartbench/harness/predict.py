@@ -102,7 +102,8 @@ def _load(cls: type[Predictor], instance: Predictor | None, config: dict | None,
             raise CartbenchError(f"method {cls.name!r} learns; give --checkpoint (a folder "
                                  f"written by `cartbench train --method {cls.name}`)")
         ckpt = read_checkpoint(checkpoint)
-        check_compatible(ckpt, cls.name, info.K, info.path, also=cls.checkpoint_of)
+        check_compatible(ckpt, cls.name, info.K, info.track, info.path,
+                         also=cls.checkpoint_of)
         trained = dict(ckpt.meta["config"])
         if ckpt.meta["method"] != cls.name:
             # An ablation on another method's checkpoint: its own differing defaults win.
@@ -143,6 +144,7 @@ def _input_views(f, rows: range, *, pair: bool, labels: bool, seed: int,
             points=points[j],
             commands=commands,
             K=int(f.info.K),
+            track=f.info.track,
             row=int(i),
             seed=int(seed),
             after_points=None if after is None else after[j],

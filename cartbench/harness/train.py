@@ -27,6 +27,7 @@ from cartbench.errors import CartbenchError
 from cartbench.harness.checkpoints import Checkpoint, latest_checkpoint, write_checkpoint
 from cartbench.harness.runtime import check_device, seed_everything
 from cartbench.predictor import Predictor, get_method
+from cartbench.tracks import refuse_cross_track
 
 RUN_FORMAT = "cartbench-train-run/1"
 
@@ -92,6 +93,7 @@ class TrainRun:
         return {
             "method": self.predictor.name,
             "K": int(self.train_info.K),
+            "track": self.train_info.track,
             "num_points": int(self.train_info.num_points),
             "train_fingerprint": self.train_info.fingerprint,
             "val_fingerprint": None if self.val_info is None else self.val_info.fingerprint,
@@ -189,6 +191,9 @@ def train(
     if val_info is not None and val_info.K != train_info.K:
         raise CartbenchError(f"{val_path}: K = {val_info.K}, but the training file has "
                              f"K = {train_info.K}")
+    if val_info is not None:
+        refuse_cross_track(val_info.track, train_info.track, what=f"validation file {val_path}",
+                           against_what=f"training file {train_path}")
     out = Path(out_dir)
     predictor = cls(config)
     predictor.device = device

@@ -18,6 +18,7 @@ from cartbench.errors import DataFormatError
 from cartbench.h5io import open_readable, read_column
 from cartbench.predictions.schema import FORMAT_NAME, FORMAT_VERSION, JOINT_TYPE_NAMES
 from cartbench.predictions.writer import CommandPrediction
+from cartbench.tracks import UNRECORDED_TRACK
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,8 @@ class PredictionInfo:
     settings: dict
     data_fingerprint: str
     data_split: str
+    #: The data's track; ``rotated`` for a file that records none (made before tracks).
+    data_track: str
     num_points: int
     num_samples: int
     cartbench_version: str
@@ -77,6 +80,7 @@ class PredictionFile:
                 settings=json.loads(_s(a["settings"])),
                 data_fingerprint=_s(a["data_fingerprint"]),
                 data_split=_s(a.get("data_split", "")),
+                data_track=_s(a.get("data_track", UNRECORDED_TRACK)),
                 num_points=int(a["num_points"]),
                 num_samples=int(a["num_samples"]),
                 cartbench_version=_s(a.get("cartbench_version", "")),

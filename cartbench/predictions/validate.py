@@ -32,6 +32,7 @@ from cartbench.predictions.schema import (
     ROOT_ATTRS,
     concrete_shape,
 )
+from cartbench.tracks import TRACKS, UNRECORDED_TRACK
 
 #: Messages of one kind listed one by one before a summary line.
 MAX_LISTED = 20
@@ -114,12 +115,13 @@ class ValidationReport:
 
 @dataclass(frozen=True)
 class DataInputs:
-    """What validation needs from the data file: its ids, N, command counts, fingerprint."""
+    """What validation needs from the data file: ids, N, command counts, fingerprint, track."""
 
     sample_ids: list[str]
     command_count: np.ndarray
     num_points: int
     fingerprint: str
+    track: str
     path: Path | None = None
 
     @classmethod
@@ -128,7 +130,8 @@ class DataInputs:
 
         with open_split(path) as d:
             counts = np.asarray(d.table("samples")["command_count"], np.int64)
-            return cls(d.sample_ids, counts, d.info.num_points, d.info.fingerprint, Path(path))
+            return cls(d.sample_ids, counts, d.info.num_points, d.info.fingerprint, d.info.track,
+                       Path(path))
 
 
 def _attr(v):
@@ -193,6 +196,7 @@ def _check_attrs(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> bool
                     rep.add("error", "settings", "expected a JSON object, got another JSON value")
             except json.JSONDecodeError as exc:
                 rep.add("error", "settings", f"expected JSON, got invalid JSON ({exc.msg})")
+    _check_track(h5, rep, data)
     if "data_fingerprint" in attrs and attrs["data_fingerprint"] != data.fingerprint:
         rep.add(
             "error",
@@ -204,6 +208,27 @@ def _check_attrs(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> bool
         rep.add("error", "num_points", f"expected {data.num_points}, got {attrs['num_points']}")
         return False
     return "num_points" in attrs
+
+
+def _check_track(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> None:
+    """The track the predictions were made on against the data's (never mixed)."""
+    if "data_track" not in h5.attrs:
+        if data.track != UNRECORDED_TRACK:
+            rep.add("error", "data_track", f"expected {data.track!r} (the data file's track), got "
+                    f"none: a prediction file without a track predates tracks and answered "
+                    f"{UNRECORDED_TRACK!r}-track data")
+        return
+    try:
+        made_on = _attr(h5.attrs["data_track"])
+    except (OSError, TypeError, ValueError) as exc:
+        rep.add("error", "data_track", f"expected a readable attribute, got {exc}")
+        return
+    if made_on not in TRACKS:
+        rep.add("error", "data_track", f"expected a track in {TRACKS}, got {made_on!r}")
+    elif made_on != data.track:
+        rep.add("error", "data_track", f"expected {data.track!r} (the data file's track), got "
+                f"{made_on!r}: predictions made on the {made_on!r} track are never scored "
+                f"against the {data.track!r} track's labels")
 
 
 def _datasets(
@@ -654,11 +679,11 @@ def validate(
 ) -> ValidationReport:
     """Check a prediction file against a data file (``full``, ``public`` or ``private``).
 
-    Checks: format, version, complete flag, attributes; the data fingerprint; every dataset's
-    link kind, dtype and shape before reading it, with row counts bounded by the data's size;
-    coverage (missing and extra sample ids, listed); command rows per sample equal to the data's,
-    each command index once; part ids >= 0, joint types 0/1; finite axes of norm > 1e-9, pivots of
-    revolute predictions, motions, confidences and manipulated clouds. A data file that cannot be
-    read raises :class:`~cartbench.errors.DataFormatError` (the data is the trusted side).
+    Checks: format, version, complete flag, attributes; the data track and fingerprint; every
+    dataset's link kind, dtype and shape before reading it, with row counts bounded by the data's
+    size; coverage (missing and extra sample ids, listed); command rows per sample equal to the
+    data's, each command index once; part ids >= 0, joint types 0/1; finite axes of norm > 1e-9,
+    pivots of revolute predictions, motions, confidences and manipulated clouds. A data file that
+    cannot be read raises :class:`~cartbench.errors.DataFormatError` (the data is the trusted side).
     """
     return validate_against(pred_path, DataInputs.from_file(data_path), strict=strict)

@@ -32,6 +32,7 @@ from cartbench.predictions.schema import (
     JOINT_TYPE_NAMES,
     MAX_SETTINGS_BYTES,
 )
+from cartbench.tracks import check_track
 
 INT16_MAX = int(np.iinfo(np.int16).max)
 
@@ -66,8 +67,9 @@ class PredictionWriter:
     """Append one method's predictions for the samples of one data file.
 
     ``data_info`` is the data file's :class:`~cartbench.data.SplitInfo` (anything with
-    ``fingerprint``, ``num_points`` and ``split``); ``method`` a short name; ``settings`` a
-    JSON-serialisable dict of everything that produced the predictions (checkpoint, seed, ...).
+    ``fingerprint``, ``num_points``, ``split`` and ``track``); ``method`` a short name;
+    ``settings`` a JSON-serialisable dict of everything that produced the predictions
+    (checkpoint, seed, ...).
     """
 
     FLUSH_EVERY = 64
@@ -83,6 +85,8 @@ class PredictionWriter:
             raise CartbenchError(f"expected JSON-serialisable settings, got {exc}") from exc
         if len(settings_json.encode()) > MAX_SETTINGS_BYTES:
             raise CartbenchError(f"expected settings under {MAX_SETTINGS_BYTES} bytes of JSON")
+        track = check_track(getattr(data_info, "track", None),
+                            where="PredictionWriter data_info.track (the data file's track)")
         self.path = Path(path)
         self.num_points = int(data_info.num_points)
         self._h5 = AtomicTableFile(self.path, GROUPS, self.num_points)
@@ -93,6 +97,7 @@ class PredictionWriter:
         a["settings"] = settings_json
         a["data_fingerprint"] = str(data_info.fingerprint)
         a["data_split"] = str(getattr(data_info, "split", ""))
+        a["data_track"] = track
         a["num_points"] = self.num_points
         a["num_samples"] = 0
         a["cartbench_version"] = __version__

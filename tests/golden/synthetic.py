@@ -112,6 +112,7 @@ def write_split(
         K=K,
         num_points=n,
         has_after=False,
+        track="rotated",
         kind=kind,
         generator_config={"preset": preset, "seed": seed},
     ) as w:

@@ -44,3 +44,10 @@ def test_methods_output(capsys):
     listed = {m["name"]: m for m in json.loads(capsys.readouterr().out)}
     assert listed["geometric"]["target"] == "baselines.geometric.method:GeometricMethod"
     assert listed["oracle"]["needs_labels"] is True
+
+
+def test_python_dash_m_runs_the_same_cli():
+    done = subprocess.run([sys.executable, "-m", "cartbench", "--version"], capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().startswith("cartbench")

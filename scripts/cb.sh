@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # cartbench's two top-level commands, each setting up .venv on first use:
 #   bash scripts/cb.sh demo [ARGS]   build the built-in data, run every ready method, print tables
-#   bash scripts/cb.sh test [ARGS]   lint (ruff) and run the test suite (what CI runs)
+#   bash scripts/cb.sh test [ARGS]   lint (ruff), check the import layers (import-linter), run the tests (what CI runs)
 #   bash scripts/cb.sh setup         only (re)install .venv
 # The CPU build of torch is installed first, so pip never resolves a multi-GB CUDA build.
 set -euo pipefail
@@ -26,6 +26,6 @@ cmd="${1:-}"
 case "$cmd" in
   setup) setup ;;
   demo) setup; exec "$venv/bin/cartbench" demo "$@" ;;
-  test) setup; cd "$root"; "$venv/bin/ruff" check --quiet . ; exec "$venv/bin/python" -m pytest -q "$@" ;;
+  test) setup; cd "$root"; "$venv/bin/ruff" check --quiet .; layers="$("$venv/bin/lint-imports" --no-cache --no-logo)" || { echo "$layers"; exit 1; }; exec "$venv/bin/python" -m pytest -q "$@" ;;
   *) echo "usage: bash scripts/cb.sh {demo|test|setup} [ARGS]" >&2; exit 2 ;;
 esac

@@ -10,7 +10,8 @@ Output folder layout::
 
 A shard is named by (source, category, split, shard index) and depends on nothing but the
 configuration, so shards can run in any order, in parallel, on several machines
-(``cartbench generate --only-shards I/N``), then one ``cartbench generate`` merges. Sample ``i``
+(``cartbench generate --only-shards I/N`` job arrays, or ``--executor dask --scheduler ADDR``
+on a Dask cluster), then one ``cartbench generate`` merges. Sample ``i``
 of a (split, category) uses object ``i mod n_objects`` and its own seed derived from
 ``(seed, split, category, i)``; a shard's size never changes its samples.
 """
@@ -18,7 +19,6 @@ of a (split, category) uses object ``i mod n_objects`` and its own seed derived 
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import time
 from dataclasses import dataclass, field
@@ -31,6 +31,7 @@ from cartbench.data.reader import open_split
 from cartbench.data.writer import SplitWriter
 from cartbench.errors import CartbenchError, DataFormatError
 from generators.config import GENERATOR_ID, SPLITS, GeneratorConfig
+from generators.executors import run_all
 from generators.splits import assign_instance_splits
 
 
@@ -359,8 +360,14 @@ def generate(
     workers: int = 1,
     progress: bool = True,
     only_shards: tuple[int, int] | None = None,
+    executor: str = "local",
+    scheduler: str | None = None,
 ) -> GenerateReport:
-    """Run (or resume) a generation; returns what was written. See the module docstring."""
+    """Run (or resume) a generation; returns what was written. See the module docstring.
+
+    ``executor``/``scheduler``: where the shards run (:mod:`generators.executors`); the merged
+    files do not depend on it.
+    """
     t0 = time.perf_counter()
     out = Path(out_dir)
     _check_generator_id(config)
@@ -386,17 +393,12 @@ def generate(
             initial=sum(t.count for t in mine) - sum(t.count for t in todo),
         )
     try:
-        if workers <= 1 or len(todo) <= 1:
-            for t in todo:
-                results.append(run_shard(t))
-                if bar:
-                    bar.update(t.count)
-        else:
-            with mp.get_context("spawn").Pool(workers) as pool:
-                for r in pool.imap_unordered(run_shard, todo):
-                    results.append(r)
-                    if bar:
-                        bar.update(r.task.count)
+        for r in run_all(
+            run_shard, todo, executor=executor, workers=workers, scheduler=scheduler
+        ):
+            results.append(r)
+            if bar:
+                bar.update(r.task.count)
     finally:
         if bar:
             bar.close()

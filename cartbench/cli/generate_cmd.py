@@ -72,6 +72,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="run only shards k with k mod N == I (a cluster job array); "
         "a later run without it merges",
     )
+    p.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default="local",
+        help="local: this machine (--workers processes); dask: a Dask distributed cluster "
+        "(--scheduler; workers must share the output folder's file system)",
+    )
+    p.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler, e.g. tcp://head:8786"
+    )
     p.add_argument("--out", required=True, help="output folder (resumable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
@@ -132,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=not args.no_progress,
         only_shards=args.only_shards,
+        executor=args.executor,
+        scheduler=args.scheduler,
     )
     print(
         f"generated in {report.seconds:.1f} s: {report.shards_run} shards run, "

@@ -21,7 +21,8 @@ from baselines.ancsh.naocs import (
     umeyama,
 )
 from baselines.cart.config import recipe as cart_recipe
-from baselines.state_difference.shared import PartRow, Stage, TrainData, rotation_z, run_stage
+from baselines.common.train_data import PartRow, TrainData, rotation_z
+from baselines.common.training import Stage, run_stage
 from cartbench.harness import predict, train
 from cartbench.predictions.reader import open_predictions
 from cartbench.predictions.validate import validate

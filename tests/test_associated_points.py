@@ -19,7 +19,8 @@ from baselines.associated_points.model import (
     ap_loss,
 )
 from baselines.cart.config import recipe as cart_recipe
-from baselines.state_difference.shared import Stage, TrainData, run_stage
+from baselines.common.train_data import TrainData
+from baselines.common.training import Stage, run_stage
 from cartbench.harness import predict, train
 from cartbench.predictions.validate import validate
 

@@ -8,8 +8,9 @@ import pytest
 import torch
 
 from baselines.cart.config import recipe as cart_recipe
+from baselines.common.train_data import TrainData
+from baselines.common.training import Stage, run_stage
 from baselines.ditto.model import DittoNet, add_pair_targets, ditto_loss
-from baselines.state_difference.shared import Stage, TrainData, run_stage
 from cartbench.errors import CartbenchError
 from cartbench.harness import predict, train
 from cartbench.predictions.reader import open_predictions

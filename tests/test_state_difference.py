@@ -11,6 +11,8 @@ import torch
 
 from baselines.cart.config import recipe as cart_recipe
 from baselines.cart.segnet import SegNet
+from baselines.common.train_data import TrainData, rotate_batch
+from baselines.common.training import Stage, run_stage
 from baselines.state_difference.model import (
     PartHeads,
     heads_loss,
@@ -18,7 +20,6 @@ from baselines.state_difference.model import (
     vote_joint,
 )
 from baselines.state_difference.segstage import seg_step
-from baselines.state_difference.shared import Stage, TrainData, rotate_batch, run_stage
 from cartbench.harness import predict, train
 from cartbench.predictions.validate import validate
 

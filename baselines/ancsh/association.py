@@ -21,7 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from baselines.state_difference.shared import PRISMATIC, point_nearest_origin, vote_direction
+from baselines.common.train_data import PRISMATIC
+from baselines.common.votes import point_nearest_origin, vote_direction
 
 
 @dataclass(frozen=True)

@@ -30,39 +30,37 @@ from baselines.ancsh.naocs import (
     umeyama,
 )
 from baselines.cart.config import recipe as cart_recipe
-from baselines.state_difference.method import load_weights
-from baselines.state_difference.model import state_difference_motion
-from baselines.state_difference.shared import (
-    PRISMATIC,
-    REVOLUTE_RANGE,
+from baselines.common.train_data import PRISMATIC, REVOLUTE_RANGE, TrainData, batches
+from baselines.common.training import (
     Stage,
-    TrainData,
-    batches,
     load_state,
-    point_nearest_origin,
     resolve_config,
     run_logger,
     run_stage,
     save_state,
     set_threads,
 )
+from baselines.common.votes import point_nearest_origin
+from baselines.state_difference.method import load_weights
+from baselines.state_difference.model import state_difference_motion
 from cartbench.errors import CartbenchError
 from cartbench.predictions.writer import CommandPrediction
 from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
 
 RECIPES: dict[str, dict] = {
-    "tiny": {"arch": "tiny", "steps_per_category": 40, "minutes_per_category": 0.0,
+    "tiny": {"arch": "tiny", "steps_per_category": 40,
              "batch_size": 4, "lr": 3e-3, "assoc_radius": 0.1, "heat_threshold": 0.3,
              "min_voters": 16, "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
-    # Built-in default: 5 covered categories x 5 min fits 30 min on 2 CPU cores.
-    "default": {"arch": "default", "steps_per_category": 800, "minutes_per_category": 5.0,
+    # Built-in default: 560 steps per category ran in 5 minutes each on 2 CPU cores, so the
+    # five covered categories fit 30 minutes. Fixed in steps (same seed, same weights).
+    "default": {"arch": "default", "steps_per_category": 560,
                 "batch_size": 8, "lr": 1e-3, "assoc_radius": 0.1, "heat_threshold": 0.3,
                 "min_voters": 16, "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
-    "paper": {"arch": "paper", "steps_per_category": 30000, "minutes_per_category": 0.0,
+    "paper": {"arch": "paper", "steps_per_category": 30000,
               "batch_size": 16, "lr": 1e-3, "assoc_radius": 0.1, "heat_threshold": 0.3,
               "min_voters": 16, "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
 }
-TUNABLE = ("steps_per_category", "minutes_per_category", "batch_size", "lr", "assoc_radius",
+TUNABLE = ("steps_per_category", "batch_size", "lr", "assoc_radius",
            "heat_threshold", "min_voters", "yaw_augment_deg", "num_threads", "seed")
 
 
@@ -124,7 +122,7 @@ class ANCSHMethod(Predictor):
                                  "part structure; ANCSH needs one")
         del everything
         st = Stage(int(self.cfg["steps_per_category"]), int(self.cfg["batch_size"]),
-                   float(self.cfg["lr"]), float(self.cfg["minutes_per_category"]))
+                   float(self.cfg["lr"]))
         r = float(self.cfg["assoc_radius"])
         dev = self.device
         for ci, (cat, types) in enumerate(structures.items()):

@@ -21,8 +21,8 @@ from baselines.ancsh.association import JointSpec, association_targets
 from baselines.ancsh.naocs import canonical_targets
 from baselines.associated_points.model import association_loss
 from baselines.cart.config import ArtNetConfig
+from baselines.common.train_data import PRISMATIC, Batch, TrainData
 from baselines.state_difference.model import backbone, head
-from baselines.state_difference.shared import PRISMATIC, Batch, TrainData
 
 
 @dataclass

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from baselines.state_difference.shared import PRISMATIC, PartRow, rotation_z
+from baselines.common.train_data import PRISMATIC, PartRow, rotation_z
 
 
 def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:

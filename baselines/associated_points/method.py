@@ -25,6 +25,16 @@ from baselines.associated_points.model import (
 )
 from baselines.cart.config import recipe as cart_recipe
 from baselines.cart.segnet import SegNet
+from baselines.common.train_data import TrainData, batches
+from baselines.common.training import (
+    Stage,
+    load_state,
+    resolve_config,
+    run_logger,
+    run_stage,
+    save_state,
+    set_threads,
+)
 from baselines.state_difference.method import (
     RECIPES as SD_RECIPES,
 )
@@ -37,22 +47,11 @@ from baselines.state_difference.method import (
     train_or_share_segnet,
 )
 from baselines.state_difference.segstage import segment
-from baselines.state_difference.shared import (
-    Stage,
-    TrainData,
-    batches,
-    load_state,
-    resolve_config,
-    run_logger,
-    run_stage,
-    save_state,
-    set_threads,
-)
 from cartbench.errors import CartbenchError
 from cartbench.predictions.writer import CommandPrediction
 from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
 
-#: State Difference's recipes (same networks, steps and caps) plus the association settings:
+#: State Difference's recipes (same networks and steps) plus the association settings:
 #: heatmap radius ``assoc_radius`` (D), voting threshold on the predicted heat, and the fewest
 #: voters (the hottest candidates are taken when too few pass the threshold).
 RECIPES: dict[str, dict] = {
@@ -99,7 +98,7 @@ class AssociatedPointsMethod(Predictor):
         self.segnet.to(dev).eval()
         st = seg_stage(self.cfg)
         hs = Stage(int(self.cfg["head_steps"]), int(self.cfg["batch_size"]),
-                   float(self.cfg["head_lr"]), float(self.cfg["head_minutes"]))
+                   float(self.cfg["head_lr"]))
         rng = np.random.default_rng([int(self.cfg["seed"]), 3])
         r = float(self.cfg["assoc_radius"])
         net.to(dev).train()

@@ -20,8 +20,8 @@ from torch import nn
 from baselines.ancsh.association import JointSpec, association_targets
 from baselines.cart.config import ArtNetConfig
 from baselines.cart.losses import safe_arccos
+from baselines.common.train_data import Batch, TrainData
 from baselines.state_difference.model import backbone, head
-from baselines.state_difference.shared import Batch, TrainData
 
 
 @dataclass

@@ -1,1 +1,3 @@
-"""Backbones shared by the learned baselines: a pure-torch sparse U-Net and PointNet++."""
+"""What the learned baselines share: backbones (a pure-torch sparse U-Net and PointNet++),
+training data and batches (:mod:`train_data`), the optimisation loop and checkpoint state
+(:mod:`training`), the learning-rate schedule and per-point axis votes (:mod:`votes`)."""

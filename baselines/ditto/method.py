@@ -17,13 +17,9 @@ import numpy as np
 import torch
 
 from baselines.cart.config import recipe as cart_recipe
-from baselines.ditto.model import DittoNet, add_pair_targets, ditto_loss
-from baselines.state_difference.method import load_weights
-from baselines.state_difference.model import outputs_numpy, vote_joint
-from baselines.state_difference.shared import (
+from baselines.common.train_data import TrainData, batches
+from baselines.common.training import (
     Stage,
-    TrainData,
-    batches,
     load_state,
     resolve_config,
     run_logger,
@@ -31,20 +27,25 @@ from baselines.state_difference.shared import (
     save_state,
     set_threads,
 )
+from baselines.ditto.model import DittoNet, add_pair_targets, ditto_loss
+from baselines.state_difference.method import load_weights
+from baselines.state_difference.model import outputs_numpy, vote_joint
 from cartbench.errors import CartbenchError
 from cartbench.predictions.writer import CommandPrediction
 from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
 
+#: Training recipes, fixed in steps (same seed, same weights). ``default``: 1400 steps ran in
+#: 25 minutes on 2 CPU cores on the built-in default preset; ``paper`` is for --device cuda.
 RECIPES: dict[str, dict] = {
-    "tiny": {"arch": "tiny", "steps": 60, "minutes": 0.0, "batch_size": 4, "lr": 3e-3,
+    "tiny": {"arch": "tiny", "steps": 60, "batch_size": 4, "lr": 3e-3,
              "attention_points": 64, "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
-    "default": {"arch": "default", "steps": 2400, "minutes": 25.0, "batch_size": 8, "lr": 1e-3,
+    "default": {"arch": "default", "steps": 1400, "batch_size": 8, "lr": 1e-3,
                 "attention_points": 256, "yaw_augment_deg": 180.0, "num_threads": 0,
                 "seed": 0},
-    "paper": {"arch": "paper", "steps": 60000, "minutes": 0.0, "batch_size": 16, "lr": 1e-3,
+    "paper": {"arch": "paper", "steps": 60000, "batch_size": 16, "lr": 1e-3,
               "attention_points": 512, "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
 }
-TUNABLE = ("steps", "minutes", "batch_size", "lr", "attention_points", "yaw_augment_deg",
+TUNABLE = ("steps", "batch_size", "lr", "attention_points", "yaw_augment_deg",
            "num_threads", "seed")
 #: Points taken around the command point when no point is predicted mobile.
 FALLBACK_POINTS = 64
@@ -72,8 +73,7 @@ class DittoMethod(Predictor):
         torch.manual_seed(int(self.cfg["seed"]))
         data = TrainData(train_path, with_after=True)
         self.K = data.K
-        st = Stage(int(self.cfg["steps"]), int(self.cfg["batch_size"]), float(self.cfg["lr"]),
-                   float(self.cfg["minutes"]))
+        st = Stage(int(self.cfg["steps"]), int(self.cfg["batch_size"]), float(self.cfg["lr"]))
         rng = np.random.default_rng([int(self.cfg["seed"]), 4])
         dev = self.device
         self.net.to(dev).train()

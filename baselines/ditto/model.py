@@ -23,8 +23,8 @@ from torch import nn
 
 from baselines.cart.config import ArtNetConfig
 from baselines.common.pointnet2 import farthest_point_sample, gather_points
+from baselines.common.train_data import Batch
 from baselines.state_difference.model import JointOutput, backbone, head, joint_loss
-from baselines.state_difference.shared import Batch
 
 
 @dataclass

@@ -1,1 +1,1 @@
-"""State Difference (Cart Sec. 5.1), and helpers shared by the issue-8 baselines (README.md)."""
+"""State Difference (Cart Sec. 5.1): the per-point state difference between two observations."""

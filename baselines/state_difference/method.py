@@ -17,6 +17,16 @@ import torch
 
 from baselines.cart.config import recipe as cart_recipe
 from baselines.cart.segnet import SegNet
+from baselines.common.train_data import TrainData, batches
+from baselines.common.training import (
+    Stage,
+    load_state,
+    resolve_config,
+    run_logger,
+    run_stage,
+    save_state,
+    set_threads,
+)
 from baselines.state_difference.model import (
     PartHeads,
     heads_loss,
@@ -25,45 +35,34 @@ from baselines.state_difference.model import (
     vote_joint,
 )
 from baselines.state_difference.segstage import load_segnet_weights, seg_step, segment
-from baselines.state_difference.shared import (
-    Stage,
-    TrainData,
-    batches,
-    load_state,
-    resolve_config,
-    run_logger,
-    run_stage,
-    save_state,
-    set_threads,
-)
 from cartbench.errors import CartbenchError
 from cartbench.predictions.writer import CommandPrediction
 from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
 
 #: Training recipes. ``arch`` names Cart's recipe whose Seg-Net, PointNet++ and clustering
 #: settings are used (the same networks as Cart, for a fair comparison). ``default`` fits the
-#: built-in default preset in under 30 minutes on 2 CPU cores (the caps bite first);
-#: ``paper`` is for --device cuda.
+#: built-in default preset in under 30 minutes on 2 CPU cores with the Seg-Net shared from Cart
+#: (``segnet_from``; the heads' 1700 steps are what ran in 14 minutes there); ``paper`` is for
+#: --device cuda. Fixed in steps: the same recipe and seed give the same weights anywhere.
 RECIPES: dict[str, dict] = {
-    "tiny": {"arch": "tiny", "seg_steps": 40, "seg_minutes": 0.0, "head_steps": 40,
-             "head_minutes": 0.0, "batch_size": 4, "seg_lr": 3e-3, "head_lr": 3e-3,
-             "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
-    "default": {"arch": "default", "seg_steps": 2400, "seg_minutes": 12.0, "head_steps": 1800,
-                "head_minutes": 14.0, "batch_size": 8, "seg_lr": 2e-3, "head_lr": 1e-3,
-                "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
-    "paper": {"arch": "paper", "seg_steps": 60000, "seg_minutes": 0.0, "head_steps": 60000,
-              "head_minutes": 0.0, "batch_size": 16, "seg_lr": 1e-3, "head_lr": 1e-3,
-              "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
+    "tiny": {"arch": "tiny", "seg_steps": 40, "head_steps": 40, "batch_size": 4,
+             "seg_lr": 3e-3, "head_lr": 3e-3, "yaw_augment_deg": 180.0, "num_threads": 0,
+             "seed": 0},
+    "default": {"arch": "default", "seg_steps": 2400, "head_steps": 1700, "batch_size": 8,
+                "seg_lr": 2e-3, "head_lr": 1e-3, "yaw_augment_deg": 180.0, "num_threads": 0,
+                "seed": 0},
+    "paper": {"arch": "paper", "seg_steps": 60000, "head_steps": 60000, "batch_size": 16,
+              "seg_lr": 1e-3, "head_lr": 1e-3, "yaw_augment_deg": 180.0, "num_threads": 0,
+              "seed": 0},
 }
 
 #: Settings a user may change (``--set key=value``); None = the recipe's value.
-TUNABLE = ("seg_steps", "seg_minutes", "head_steps", "head_minutes", "batch_size", "seg_lr",
+TUNABLE = ("seg_steps", "head_steps", "batch_size", "seg_lr",
            "head_lr", "yaw_augment_deg", "num_threads", "seed")
 
 
 def seg_stage(cfg: dict) -> Stage:
-    return Stage(int(cfg["seg_steps"]), int(cfg["batch_size"]), float(cfg["seg_lr"]),
-                 float(cfg["seg_minutes"]))
+    return Stage(int(cfg["seg_steps"]), int(cfg["batch_size"]), float(cfg["seg_lr"]))
 
 
 def load_weights(module: torch.nn.Module, weights: dict, what: str, where: str) -> None:
@@ -127,7 +126,7 @@ class StateDifferenceMethod(Predictor):
         self.segnet.to(dev).eval()
         st = seg_stage(self.cfg)
         hs = Stage(int(self.cfg["head_steps"]), int(self.cfg["batch_size"]),
-                   float(self.cfg["head_lr"]), float(self.cfg["head_minutes"]))
+                   float(self.cfg["head_lr"]))
         rng = np.random.default_rng([int(self.cfg["seed"]), 2])
         self.heads.to(dev).train()
         res = run_stage("heads", hs, self.heads.parameters(),

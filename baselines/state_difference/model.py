@@ -25,7 +25,7 @@ from baselines.cart.config import ArtNetConfig
 from baselines.cart.geometry import foot_on_axis
 from baselines.cart.losses import safe_arccos
 from baselines.common.pointnet2 import PointNet2Seg, SALevel
-from baselines.state_difference.shared import PRISMATIC, REVOLUTE_RANGE, Batch
+from baselines.common.train_data import PRISMATIC, REVOLUTE_RANGE, Batch
 
 
 def backbone(cfg: ArtNetConfig, c_in: int = 3) -> PointNet2Seg:
@@ -161,7 +161,7 @@ def vote_joint(points: np.ndarray, out: dict[str, np.ndarray], idx: np.ndarray,
     of that type; the pivot the mean of the feet ``p + d z`` moved to the axis point nearest the
     object centre; the prismatic range the median of the range votes.
     """
-    from baselines.state_difference.shared import point_nearest_origin, vote_direction
+    from baselines.common.votes import point_nearest_origin, vote_direction
 
     idx = np.asarray(idx, np.int64)
     w = np.ones(len(idx)) if weights is None else np.asarray(weights, np.float64)

@@ -20,7 +20,8 @@ from baselines.cart.clustering import Clusters, cluster_parts
 from baselines.cart.config import CartConfig, ClusterConfig, SegNetConfig
 from baselines.cart.losses import seg_loss
 from baselines.cart.segnet import SegNet
-from baselines.state_difference.shared import Batch, load_state
+from baselines.common.train_data import Batch
+from baselines.common.training import load_state
 from cartbench.errors import CartbenchError
 
 

@@ -1,39 +1,31 @@
-"""Helpers shared by the four baselines of Cart Sec. 5.1 that cartbench reimplements.
+"""Training data shared by the learned baselines: a labelled split in memory and its batches.
 
-State Difference, Associated Points, ANCSH* and Ditto* all train on a ``cartbench-data/1``
-split with the same per-point targets, the same yaw augmentation and the same optimiser
-schedule; this module holds those pieces so that the methods differ only where the paper says
-they differ.
+State Difference, Associated Points, ANCSH* and Ditto* train on a ``cartbench-data/1`` split with
+the same per-point targets and the same yaw augmentation; this module builds them, so that the
+methods differ only where their papers say they differ.
 
-Frames and units: sample frame (object frame turned by the sample's yaw about +z, z up),
-lengths in D (rest bounding-box diagonal), angles in radians, states normalised to [0, 1].
+Frames and units: sample frame (the object frame turned by the sample's yaw about +z, z up; yaw
+0 on the canonical track), lengths in D (rest bounding-box diagonal), angles in radians, states
+normalised to [0, 1].
 
 - :class:`TrainData` reads a split into numpy (inputs, per-point labels, every movable part's
   joint) and builds :class:`Batch` es with *per-point joint targets*: each movable point carries
   its own part's joint type, axis, pivot and motion range (``pt_*``), so a per-point head can be
   supervised without a per-part loop.
-- :func:`rotate_batch` turns a batch about +z (every geometric field alike).
-- :func:`run_stage` is Adam with a cosine decay to 5 % of the learning rate over the stage's
-  progress (:mod:`baselines.common.schedule`, Cart's schedule): the step count, or the clock
-  where a stage falls behind its wall-clock cap, so a stage stopped by its cap still ends
-  annealed.
-- :func:`vote_direction` and :func:`point_nearest_origin` turn per-point votes into one axis.
+- :func:`batches` is the endless shuffled stream, :func:`rotate_batch` turns a batch about +z
+  (every geometric field alike).
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from baselines.common.schedule import cosine_lr, stage_progress
 from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 
@@ -271,133 +263,3 @@ def batches(data: TrainData, batch_size: int, rng: np.random.Generator,
             yield b
 
 
-@dataclass(frozen=True)
-class Stage:
-    """Optimiser steps, batch size, Adam learning rate, wall-clock cap in minutes (0 = none)."""
-
-    steps: int
-    batch_size: int
-    lr: float
-    max_minutes: float = 0.0
-
-
-@dataclass
-class StageResult:
-    name: str
-    steps: int = 0
-    seconds: float = 0.0
-    stopped_by_cap: bool = False
-    first: dict = field(default_factory=dict)
-    last: dict = field(default_factory=dict)
-
-    def to_dict(self) -> dict:
-        return {"stage": self.name, "steps": self.steps, "seconds": round(self.seconds, 2),
-                "stopped_by_cap": self.stopped_by_cap, "first_losses": self.first,
-                "last_losses": self.last}
-
-
-def run_stage(name: str, stage: Stage, params: Sequence[torch.nn.Parameter],
-              batch_iter, loss_fn: Callable[[Batch], dict[str, torch.Tensor]],
-              on_step: Callable[[int, dict[str, float], float], None] | None = None
-              ) -> StageResult:
-    """Minimise ``loss_fn(batch)["total"]`` for ``stage.steps`` steps (or its time cap)."""
-    res = StageResult(name)
-    opt = torch.optim.Adam(list(params), lr=stage.lr)
-    t0 = time.perf_counter()
-    for step in range(stage.steps):
-        p = stage_progress(step, stage.steps, time.perf_counter() - t0, stage.max_minutes)
-        if p >= 1.0 and step > 0:
-            res.stopped_by_cap = True
-            break
-        lr = cosine_lr(stage.lr, p)
-        for g in opt.param_groups:
-            g["lr"] = lr
-        terms = loss_fn(next(batch_iter))
-        opt.zero_grad()
-        terms["total"].backward()
-        opt.step()
-        values = {k: round(float(v.detach()), 6) for k, v in terms.items()}
-        if step == 0:
-            res.first = values
-        res.last = values
-        res.steps = step + 1
-        if on_step is not None:
-            on_step(step + 1, values, lr)
-    res.seconds = time.perf_counter() - t0
-    return res
-
-
-def run_logger(run, stage_index: int, step0: int, every: int = 10):
-    """An ``on_step`` that writes ``stage, loss, lr`` to the harness log every ``every`` steps."""
-    if run is None:
-        return None
-
-    def on_step(step: int, values: dict[str, float], lr: float) -> None:
-        if step % every == 0 or step == 1:
-            run.log(step0 + step, run.start_epoch, stage=stage_index, loss=values["total"], lr=lr)
-
-    return on_step
-
-
-def vote_direction(vectors: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-    """One unit direction from per-point unit votes (M, 3): the normalised weighted mean.
-
-    The heads are trained orientation-sensitive (opening-positive axes), so votes agree in sign
-    and the mean keeps the orientation. If the mean nearly cancels (norm < 1e-3), the principal
-    eigenvector of the weighted scatter, turned towards the mean, is returned instead.
-    """
-    v = np.asarray(vectors, np.float64).reshape(-1, 3)
-    w = np.ones(len(v)) if weights is None else np.clip(np.asarray(weights, np.float64), 0, None)
-    if len(v) == 0 or w.sum() <= 0:
-        return np.array([0.0, 0.0, 1.0])
-    mean = (v * w[:, None]).sum(0) / w.sum()
-    norm = np.linalg.norm(mean)
-    if norm >= 1e-3:
-        return mean / norm
-    scatter = (v * w[:, None]).T @ v
-    vals, vecs = np.linalg.eigh(scatter)
-    d = vecs[:, -1]
-    return d if d @ mean >= 0 else -d
-
-
-def point_nearest_origin(pivot: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    """The point of the line (``pivot``, unit ``axis``) nearest the origin (the object centre:
-    the data format's pivot convention)."""
-    pivot = np.asarray(pivot, np.float64)
-    axis = np.asarray(axis, np.float64)
-    return pivot - (pivot @ axis) * axis
-
-
-def save_state(path: Path, modules: dict[str, torch.nn.Module], extra: dict) -> None:
-    """``weights.pt`` (state dicts, CPU) and ``extra.json`` into the folder ``path``."""
-    torch.save({k: {n: t.detach().cpu() for n, t in m.state_dict().items()}
-                for k, m in sorted(modules.items())}, Path(path) / "weights.pt")
-    (Path(path) / "extra.json").write_text(json.dumps(extra, indent=1, sort_keys=True) + "\n")
-
-
-def load_state(path: Path) -> tuple[dict, dict]:
-    """The (state dicts, extra) that :func:`save_state` wrote into ``path``."""
-    path = Path(path)
-    try:
-        weights = torch.load(path / "weights.pt", map_location="cpu", weights_only=True)
-        extra = json.loads((path / "extra.json").read_text())
-    except (OSError, ValueError, RuntimeError) as exc:
-        raise CartbenchError(f"{path}: unreadable checkpoint state ({exc})") from exc
-    return weights, extra
-
-
-def resolve_config(method: str, config: dict, recipes: dict[str, dict]) -> dict:
-    """The recipe named by ``config["recipe"]`` with every non-None key of ``config`` over it."""
-    name = config.get("recipe", "default")
-    if name not in recipes:
-        raise CartbenchError(f"method {method!r}: unknown recipe {name!r}; known: "
-                             f"{', '.join(sorted(recipes))}")
-    out = dict(recipes[name])
-    out.update({k: v for k, v in config.items() if v is not None})
-    return out
-
-
-def set_threads(n: int | None) -> None:
-    """Limit torch's CPU threads (None or 0 leaves torch's default)."""
-    if n:
-        torch.set_num_threads(int(n))

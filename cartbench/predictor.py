@@ -131,7 +131,9 @@ class Predictor:
     Optional: ``needs_labels = True`` (oracles; run only behind ``--allow-labels``),
     ``default_config`` (the settings a user may change with ``--set key=value``),
     ``trainable = True`` with :meth:`fit`, :meth:`save` and :meth:`load`, ``demo_recipe`` (the
-    ``cartbench train`` keyword arguments that let ``cartbench demo`` train it in its budget).
+    ``cartbench train`` keyword arguments that let ``cartbench demo`` train it in its budget),
+    ``data_parallel = True`` when its ``fit`` averages gradients over a process group
+    (``cartbench train --nproc N``; :mod:`cartbench.harness.distributed`).
     A subclass missing a required piece raises :class:`PredictorDefinitionError` when defined.
     """
 
@@ -140,6 +142,7 @@ class Predictor:
     input_kind: ClassVar[str]
     needs_labels: ClassVar[bool] = False
     trainable: ClassVar[bool] = False
+    data_parallel: ClassVar[bool] = False
     default_config: ClassVar[dict[str, Any]] = {}
     demo_recipe: ClassVar[dict[str, Any] | None] = None
     #: A method that runs on another method's checkpoints (an ablation such as cart-no-ttsa on

@@ -90,6 +90,7 @@ class ANCSHMethod(Predictor):
                "from part poses, motion from the state difference; fixed-structure categories")
     input_kind = "single"
     trainable = True
+    data_parallel = True
     default_config = {"recipe": "default", "categories": None, **{k: None for k in TUNABLE}}
     demo_recipe = {"config": {"recipe": "tiny"}}
 

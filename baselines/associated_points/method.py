@@ -67,6 +67,7 @@ class AssociatedPointsMethod(Predictor):
                "joint (ANCSH's heatmap + unit-vector association) instead of the part's points")
     input_kind = "single"
     trainable = True
+    data_parallel = True
     default_config = {"recipe": "default", "segnet_from": None, **{k: None for k in TUNABLE}}
     demo_recipe = {"config": {"recipe": "tiny"}}
 

@@ -78,6 +78,17 @@ class Batch:
     yaw: np.ndarray
     extra: dict = field(default_factory=dict)
 
+    def take(self, index: slice) -> Batch:
+        """The samples ``index`` of this batch (every per-sample array and extra alike)."""
+        out = {}
+        for k in self.__dataclass_fields__:
+            v = getattr(self, k)
+            if k == "extra":
+                out[k] = {name: a[index] for name, a in v.items()}
+            else:
+                out[k] = None if v is None else v[index]
+        return Batch(**out)
+
     def tensor(self, name: str, device: str = "cpu") -> torch.Tensor:
         v = getattr(self, name)
         t = torch.from_numpy(np.ascontiguousarray(v))

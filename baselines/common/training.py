@@ -2,7 +2,9 @@
 
 :func:`run_stage` is Adam with a cosine decay to 5 % of the learning rate over the stage's
 steps (:mod:`baselines.common.schedule`). A stage is fixed in steps: the same configuration and
-seed give the same weights on any machine, however long the steps take.
+seed give the same weights on any machine, however long the steps take. Inside a process group
+(``cartbench train --nproc N``, :mod:`cartbench.harness.distributed`) each process takes its
+slice of every global batch and the gradients are averaged over processes before each step.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import torch
 from baselines.common.schedule import cosine_lr
 from baselines.common.train_data import Batch
 from cartbench.errors import CartbenchError
+from cartbench.harness.distributed import average_gradients, broadcast_parameters, my_slice
 
 
 @dataclass(frozen=True)
@@ -46,17 +49,26 @@ def run_stage(name: str, stage: Stage, params: Sequence[torch.nn.Parameter],
               batch_iter, loss_fn: Callable[[Batch], dict[str, torch.Tensor]],
               on_step: Callable[[int, dict[str, float], float], None] | None = None
               ) -> StageResult:
-    """Minimise ``loss_fn(batch)["total"]`` for exactly ``stage.steps`` Adam steps."""
+    """Minimise ``loss_fn(batch)["total"]`` for exactly ``stage.steps`` Adam steps.
+
+    In a process group, ``batch_iter`` yields the same global batch in every process and this
+    process's loss covers its own slice; the logged values are this process's.
+    """
     res = StageResult(name)
-    opt = torch.optim.Adam(list(params), lr=stage.lr)
+    params = list(params)
+    broadcast_parameters(params)
+    opt = torch.optim.Adam(params, lr=stage.lr)
     t0 = time.perf_counter()
     for step in range(stage.steps):
         lr = cosine_lr(stage.lr, step / max(int(stage.steps), 1))
         for g in opt.param_groups:
             g["lr"] = lr
-        terms = loss_fn(next(batch_iter))
+        batch = next(batch_iter)
+        share = my_slice(len(batch.rows))
+        terms = loss_fn(batch if share == slice(0, len(batch.rows)) else batch.take(share))
         opt.zero_grad()
         terms["total"].backward()
+        average_gradients(params)
         opt.step()
         values = {k: round(float(v.detach()), 6) for k, v in terms.items()}
         if step == 0:

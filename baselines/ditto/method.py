@@ -57,6 +57,7 @@ class DittoMethod(Predictor):
                "fusion, dense decoders; motion = predicted state change (no occupancy)")
     input_kind = "pair"
     trainable = True
+    data_parallel = True
     default_config = {"recipe": "default", **{k: None for k in TUNABLE}}
     demo_recipe = {"config": {"recipe": "tiny"}}
 

@@ -102,6 +102,7 @@ class StateDifferenceMethod(Predictor):
                "a motion (90 deg or a predicted prismatic range); no learned motion")
     input_kind = "single"
     trainable = True
+    data_parallel = True
     default_config = {"recipe": "default", "segnet_from": None, **{k: None for k in TUNABLE}}
     demo_recipe = {"config": {"recipe": "tiny"}}
 

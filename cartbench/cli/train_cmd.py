@@ -20,6 +20,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a method setting (JSON value), repeatable")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--nproc", type=int, default=1,
+                   help="data-parallel training processes on this machine (default 1; gloo on "
+                   "CPU, NCCL on GPUs); under torchrun leave it out")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -28,7 +31,9 @@ def run(args: argparse.Namespace) -> int:
 
     r = train(args.method, args.data, args.val, args.out, epochs=args.epochs,
               config=parse_settings(args.settings) or None, device=args.device, seed=args.seed,
-              resume=args.resume, progress=not args.no_progress)
+              resume=args.resume, progress=not args.no_progress, nproc=args.nproc)
+    if r.final is None:  # a torchrun process other than 0: process 0 reports
+        return 0
     if r.already_done:
         print(f"{r.out_dir}: training had finished already; final checkpoint {r.final.path}")
         return 0

@@ -11,6 +11,11 @@ Layout of a training folder ``OUT``::
 ``--resume`` loads the latest checkpoint into the method (its ``load`` hook), drops log rows
 after that checkpoint's step, and calls ``fit`` again with ``run.start_epoch`` /
 ``run.start_step`` set, so the method continues where the checkpoint left it.
+
+``nproc > 1`` (or a launch by torchrun) trains data-parallel (:mod:`cartbench.harness.distributed`)
+for a method with ``data_parallel = True``: this process prepares the folder, every process fits,
+and only process 0 writes the log, the checkpoints and ``final/``; the others write into a
+private scratch folder that is removed.
 """
 
 from __future__ import annotations
@@ -18,12 +23,15 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from cartbench.data import open_split
 from cartbench.errors import CartbenchError
+from cartbench.harness import distributed
 from cartbench.harness.checkpoints import Checkpoint, latest_checkpoint, write_checkpoint
 from cartbench.harness.runtime import check_device, seed_everything
 from cartbench.predictor import Predictor, get_method
@@ -149,8 +157,10 @@ def _truncate_log(path: Path, step: int) -> None:
 
 @dataclass
 class TrainResult:
+    """``final`` is None in a process other than 0 of a torchrun group (it writes nothing)."""
+
     out_dir: Path
-    final: Checkpoint
+    final: Checkpoint | None
     resumed_from: Checkpoint | None
     seconds: float
     already_done: bool = False
@@ -176,13 +186,24 @@ def train(
     seed: int = 0,
     resume: bool = False,
     progress: bool = True,
+    nproc: int = 1,
 ) -> TrainResult:
-    """Train ``method`` into ``out_dir`` (layout in the module docstring)."""
+    """Train ``method`` into ``out_dir`` (layout in the module docstring), in ``nproc``
+    data-parallel processes when ``nproc > 1``."""
     t0 = time.perf_counter()
     cls = get_method(method) if isinstance(method, str) else method
     if not cls.trainable:
         raise CartbenchError(f"method {cls.name!r} does not learn; there is nothing to train. "
                              f"Run it directly: cartbench predict --method {cls.name} ...")
+    torchrun = distributed.launched_by_torchrun()
+    if not isinstance(nproc, int) or nproc < 1:
+        raise CartbenchError(f"expected --nproc >= 1, got {nproc!r}")
+    if (nproc > 1 or torchrun) and not cls.data_parallel:
+        raise CartbenchError(f"method {cls.name!r} trains in one process only (its training "
+                             "loop does not average gradients over processes); drop --nproc")
+    if nproc > 1 and torchrun:
+        raise CartbenchError("--nproc starts its own processes; under torchrun leave it out "
+                             "(torchrun's --nproc-per-node sets the process count)")
     if epochs is not None and (not isinstance(epochs, int) or epochs < 1):
         raise CartbenchError(f"expected --epochs >= 1, got {epochs!r}")
     check_device(device)
@@ -204,6 +225,15 @@ def train(
     }
     marker = out / "run.json"
     resumed = None
+    if torchrun:
+        rank, _ = distributed.join_group(device)
+        if rank != 0:
+            distributed.barrier()  # process 0 prepares the folder first
+            try:
+                return _fit_secondary(cls, config, device, seed, resume, train_path, val_path,
+                                      out, train_info, val_info, epochs)
+            finally:
+                distributed.leave_group()
     if marker.is_file():
         if not resume:
             raise CartbenchError(f"{out} already holds a training run; pass --resume to "
@@ -221,6 +251,9 @@ def train(
         if (final / "meta.json").is_file():
             from cartbench.harness.checkpoints import read_checkpoint
 
+            if torchrun:
+                distributed.barrier()
+                distributed.leave_group()
             return TrainResult(out, read_checkpoint(final), None, 0.0, already_done=True)
         resumed = latest_checkpoint(out)
         if resumed is not None:
@@ -236,12 +269,69 @@ def train(
         tmp = out / f".run.json.tmp-{os.getpid()}"
         tmp.write_text(json.dumps(run_key, indent=1, sort_keys=True))
         os.replace(tmp, marker)
+    if torchrun:
+        distributed.barrier()
+    elif nproc > 1:
+        distributed.spawn(nproc, _fit_in_group, cls, config, device, seed, resume,
+                          str(train_path), None if val_path is None else str(val_path), str(out),
+                          epochs, progress)
+        from cartbench.harness.checkpoints import read_checkpoint
+
+        return TrainResult(out, read_checkpoint(out / "final"), resumed,
+                           time.perf_counter() - t0)
     run = TrainRun(predictor, out, epochs=epochs, device=device, seed=seed,
                    train_info=train_info, val_info=val_info, progress=progress,
                    resumed_from=resumed)
     predictor.fit(Path(train_path), None if val_path is None else Path(val_path), run)
     final = write_checkpoint(predictor, out / "final", run.meta(run.step, run.epoch))
+    if torchrun:
+        distributed.leave_group()
     return TrainResult(out, final, resumed, time.perf_counter() - t0)
+
+
+def _fit_in_group(cls, config, device, seed, resume, train_path, val_path, out, epochs,
+                  progress) -> None:
+    """One spawned process of ``train(nproc=N)``: the folder is prepared; join and fit."""
+    rank, _ = distributed.join_group(device)
+    try:
+        if rank == 0:
+            out_path = Path(out)
+            predictor = cls(config)
+            predictor.device = device
+            resumed = latest_checkpoint(out_path) if resume else None
+            if resumed is not None:
+                predictor.load(resumed.state_dir)
+            run = TrainRun(predictor, out_path, epochs=epochs, device=device, seed=seed,
+                           train_info=_info(train_path, "training"),
+                           val_info=None if val_path is None else _info(val_path, "validation"),
+                           progress=progress, resumed_from=resumed)
+            predictor.fit(Path(train_path), None if val_path is None else Path(val_path), run)
+            write_checkpoint(predictor, out_path / "final", run.meta(run.step, run.epoch))
+        else:
+            _fit_secondary(cls, config, device, seed, resume, train_path, val_path, Path(out),
+                           _info(train_path, "training"),
+                           None if val_path is None else _info(val_path, "validation"), epochs)
+    finally:
+        distributed.leave_group()
+
+
+def _fit_secondary(cls, config, device, seed, resume, train_path, val_path, out: Path,
+                   train_info, val_info, epochs) -> TrainResult:
+    """A process other than 0: fit from the same start, writing only into a scratch folder."""
+    predictor = cls(config)
+    predictor.device = device
+    resumed = latest_checkpoint(out) if resume else None
+    if resumed is not None:
+        predictor.load(resumed.state_dir)
+    scratch = Path(tempfile.mkdtemp(prefix="cartbench-rank-"))
+    try:
+        run = TrainRun(predictor, scratch, epochs=epochs, device=device, seed=seed,
+                       train_info=train_info, val_info=val_info, progress=False,
+                       resumed_from=resumed)
+        predictor.fit(Path(train_path), None if val_path is None else Path(val_path), run)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return TrainResult(out, None, resumed, 0.0)
 
 
 def read_log(out_dir: str | os.PathLike):

@@ -11,23 +11,24 @@ Frames and units are the data format's (``cartbench/data/README.md``): sample fr
 object frame turned by an unknown yaw about +z), lengths in D (rest bounding-box diagonal),
 angles in radians, states normalised to [0, 1], state node ``T_k`` at ``s = k / (K - 1)``.
 
-Registry: defining a subclass with a ``name`` registers it (``register=False`` in the class
-statement opts out). Built-in methods are registered lazily from
-:data:`baselines.registry.BUILTIN_METHODS` (``"module:Class"`` plus the metadata that
-``cartbench methods`` prints), so listing methods imports no model code.
+Registry (:mod:`cartbench.methods`): defining a subclass with a ``name`` registers it
+(``register=False`` in the class statement opts out); built-in methods are a table of import
+paths resolved on first use, outside packages add theirs through the ``cartbench.methods``
+entry-point group, and ``--method pkg.module:Class`` names any class directly.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from cartbench.errors import CartbenchError
+from cartbench.methods import MethodInfo, available_methods, get_method, info_of, method_names
 from cartbench.tracks import DEFAULT_TRACK
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -222,111 +223,16 @@ class Predictor:
         raise CartbenchError(f"method {self.name!r} has no learned state to load")
 
 
-# ---- registry ---------------------------------------------------------------------------------
-_REGISTERED: dict[str, type[Predictor]] = {}
-
-
-@dataclass(frozen=True)
-class MethodInfo:
-    """What ``cartbench methods`` shows about a method, available without importing it."""
-
-    name: str
-    target: str
-    input_kind: str
-    summary: str
-    trainable: bool = False
-    needs_labels: bool = False
-    builtin: bool = field(default=True, compare=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "input_kind": self.input_kind,
-            "trainable": self.trainable,
-            "needs_labels": self.needs_labels,
-            "summary": self.summary,
-            "target": self.target,
-        }
-
-
-def _target(cls: type) -> str:
-    return f"{cls.__module__}:{cls.__qualname__}"
-
-
+# ---- registry (cartbench/methods.py) ------------------------------------------------------------
 def _register(cls: type[Predictor]) -> None:
-    builtin = _builtins().get(cls.name)
-    if builtin is not None and builtin.target != _target(cls):
-        raise PredictorDefinitionError(
-            f"{_target(cls)}: method name {cls.name!r} is a built-in method ({builtin.target})"
-        )
-    old = _REGISTERED.get(cls.name)
-    if old is not None and _target(old) != _target(cls):
-        raise PredictorDefinitionError(
-            f"{_target(cls)}: method name {cls.name!r} is already taken by {_target(old)}"
-        )
-    _REGISTERED[cls.name] = cls
+    from cartbench.methods import register
 
-
-def _builtins() -> dict[str, MethodInfo]:
-    from baselines.registry import BUILTIN_METHODS
-
-    return BUILTIN_METHODS
-
-
-def info_of(cls: type[Predictor]) -> MethodInfo:
-    return MethodInfo(
-        cls.name, _target(cls), cls.input_kind, cls.summary, bool(cls.trainable),
-        bool(cls.needs_labels), builtin=False,
-    )
-
-
-def available_methods() -> list[MethodInfo]:
-    """Built-in methods (from the lazy table, nothing imported) then other registered ones."""
-    out = dict(_builtins())
-    for name in sorted(_REGISTERED):
-        out.setdefault(name, info_of(_REGISTERED[name]))
-    return list(out.values())
-
-
-def method_names() -> list[str]:
-    return [m.name for m in available_methods()]
-
-
-def get_method(name: str) -> type[Predictor]:
-    """The class registered as ``name``; built-ins are imported on first use."""
-    if name in _REGISTERED:
-        return _REGISTERED[name]
-    builtin = _builtins().get(name)
-    if builtin is None:
-        raise CartbenchError(
-            f"unknown method {name!r}; known methods: {', '.join(method_names())} "
-            f"(`cartbench methods` lists them)"
-        )
-    import importlib
-
-    module_name, _, qualname = builtin.target.partition(":")
-    module = importlib.import_module(module_name)
-    cls = module
-    for part in qualname.split("."):
-        cls = getattr(cls, part)
-    _check_builtin(builtin, cls)
-    return cls
-
-
-def _check_builtin(info: MethodInfo, cls: Any) -> None:
-    if not (isinstance(cls, type) and issubclass(cls, Predictor)):
-        raise CartbenchError(f"built-in method {info.name!r}: {info.target} is not a Predictor")
-    got = info_of(cls)
-    for attr in ("name", "input_kind", "summary", "trainable", "needs_labels"):
-        if getattr(got, attr) != getattr(info, attr):
-            raise CartbenchError(
-                f"built-in method {info.name!r}: baselines/registry.py says {attr} = "
-                f"{getattr(info, attr)!r}, but {info.target} has {getattr(got, attr)!r}"
-            )
+    register(cls)
 
 
 def create(name: str | type[Predictor], config: dict[str, Any] | None = None) -> Predictor:
-    """An instance of the method ``name`` (or class) with ``config`` over its defaults."""
+    """An instance of the method ``name`` (a ``--method`` value, or a class) with ``config``
+    over its defaults."""
     cls = get_method(name) if isinstance(name, str) else name
     return cls(config)
 
@@ -343,3 +249,20 @@ def parse_settings(items: Sequence[str]) -> dict[str, Any]:
         except json.JSONDecodeError:
             out[key.strip()] = value
     return out
+
+
+__all__ = [
+    "INPUT_KINDS",
+    "InputCommand",
+    "InputSample",
+    "MethodInfo",
+    "Predictor",
+    "PredictorDefinitionError",
+    "SamplePredictionOut",
+    "available_methods",
+    "create",
+    "get_method",
+    "info_of",
+    "method_names",
+    "parse_settings",
+]

@@ -25,9 +25,9 @@ def test_build_parser_imports_no_torch_and_no_method():
     assert _loaded() == []
 
 
-def test_methods_command_imports_only_the_registry(capsys):
+def test_methods_command_imports_no_method(capsys):
     loaded = _loaded("m.main(['methods'])")
-    assert loaded == ["baselines.registry"]
+    assert loaded == []
 
 
 def test_methods_output(capsys):

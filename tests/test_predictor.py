@@ -112,7 +112,7 @@ def test_unknown_setting_and_unknown_method():
 
 
 def test_builtin_table_matches_the_classes():
-    from baselines.registry import BUILTIN_METHODS
+    from cartbench.methods import BUILTIN_METHODS
 
     assert list(BUILTIN_METHODS)[:3] == ["oracle", "noisy-oracle", "geometric"]
     for name, info in BUILTIN_METHODS.items():

@@ -270,8 +270,8 @@ def test_a_checkpoint_predicts_only_on_its_own_track_and_K(both_tracks, tmp_path
 
 
 def test_K5_generates_trains_predicts_and_evaluates_for_every_method(tmp_path):
-    from baselines.registry import BUILTIN_METHODS
     from cartbench.evaluation import build_report, render_text
+    from cartbench.methods import BUILTIN_METHODS
     from cartbench.reproduce import evaluate_methods, train_missing
 
     out = tmp_path / "k5"

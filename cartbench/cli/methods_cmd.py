@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 
 NAME = "methods"
-HELP = "list the registered methods (input kind, learning, summary)"
+HELP = ("list the methods: built-in, and those of installed packages (the cartbench.methods "
+        "entry-point group), with input kind, learning and summary")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -14,10 +15,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import json
+    import sys
 
-    from cartbench.predictor import available_methods
+    from cartbench.methods import available_methods, entry_point_methods
 
-    methods = available_methods()
+    methods = available_methods(entry_points=True)
+    for line in entry_point_methods()[1]:
+        print(f"cartbench: warning: {line}", file=sys.stderr)
     if args.json:
         print(json.dumps([m.to_dict() for m in methods], indent=1))
         return 0

@@ -9,7 +9,8 @@ HELP = "run a method over a data file and write a prediction file (resumable)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", required=True, help="registered method (`cartbench methods`)")
+    p.add_argument("--method", required=True,
+                   help="a method name (`cartbench methods`) or an import path pkg.module:Class")
     p.add_argument("--data", required=True, help="data file (public or full)")
     p.add_argument("--out", required=True, help="prediction file to write (HDF5)")
     p.add_argument("--checkpoint", help="checkpoint or training folder (learned methods)")

@@ -9,7 +9,8 @@ HELP = "train a learning method (checkpoints, --resume, log.csv)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", required=True, help="registered method (`cartbench methods`)")
+    p.add_argument("--method", required=True,
+                   help="a method name (`cartbench methods`) or an import path pkg.module:Class")
     p.add_argument("--data", required=True, help="training file (kind full)")
     p.add_argument("--val", help="validation file (kind full)")
     p.add_argument("--out", required=True, help="training folder (checkpoints, log.csv)")

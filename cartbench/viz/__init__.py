@@ -1,0 +1,3 @@
+"""Pictures of samples and predictions: figures (``cartbench show``), the HTML viewer
+(``cartbench viewer``), plots of training logs and reports (``cartbench plot-run``,
+``cartbench plot-report``). Matplotlib is imported only by the modules that draw."""

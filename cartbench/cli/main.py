@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "cartbench.cli.evaluate_cmd",
     "cartbench.cli.show_cmd",
     "cartbench.cli.export_urdf_cmd",
+    "cartbench.cli.viewer_cmd",
     "cartbench.cli.methods_cmd",
     "cartbench.cli.predict_cmd",
     "cartbench.cli.train_cmd",

@@ -21,11 +21,8 @@ import numpy as np
 
 from cartbench.errors import CartbenchError
 from cartbench.viz.palette import matched_colour_index, point_colours, truth_colour_index
-from cartbench.viz.scene import JointView, Layer, SampleScene
+from cartbench.viz.scene import JointView, Layer, SampleScene, joint_anchor, joint_segment
 
-#: Half length of a drawn revolute axis and length of a prismatic arrow, D.
-AXIS_HALF_LENGTH_D = 0.35
-PRISMATIC_ARROW_D = 0.3
 #: Camera of every panel (degrees): seen from the front (-x) and a little from the side.
 VIEW_ELEVATION_DEG = 22.0
 VIEW_AZIMUTH_DEG = -140.0
@@ -38,23 +35,6 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-def joint_segment(joint: JointView, anchor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Start and end (3,) D of the drawn joint: a revolute axis centred on the point of its line
-    nearest ``anchor``; a prismatic arrow from ``anchor`` along the axis."""
-    u = joint.axis
-    if joint.joint_type == "revolute":
-        centre = joint.pivot + float(np.dot(anchor - joint.pivot, u)) * u
-        return centre - AXIS_HALF_LENGTH_D * u, centre + AXIS_HALF_LENGTH_D * u
-    return anchor, anchor + PRISMATIC_ARROW_D * u
-
-
-def _anchor(scene: SampleScene, layer: Layer, c: int) -> np.ndarray:
-    sel = layer.point_part == layer.moved_part[c]
-    if layer.moved_part[c] > 0 and sel.any():
-        return scene.points[sel].mean(axis=0)
-    return scene.command_points[c]
 
 
 def _draw_joint(ax, joint: JointView, anchor: np.ndarray, style: str, colour, width: float):
@@ -122,11 +102,11 @@ def draw_scene(scene: SampleScene, *, dpi: int = 90, point_size: float = 2.0):
         ax.scatter(*scene.command_points.T, c="black", marker="*", s=90, depthshade=False)
         for c, joint in enumerate(layer.joints):
             if joint is not None:
-                _draw_joint(ax, joint, _anchor(scene, layer, c), "-", "crimson", 2.0)
+                _draw_joint(ax, joint, joint_anchor(scene, layer, c), "-", "crimson", 2.0)
             if layer is not scene.truth and scene.truth is not None:
                 true_joint = scene.truth.joints[c]
                 if true_joint is not None:
-                    _draw_joint(ax, true_joint, _anchor(scene, scene.truth, c), "--", "black",
+                    _draw_joint(ax, true_joint, joint_anchor(scene, scene.truth, c), "--", "black",
                                 1.2)
         ax.set_title(_title(layer), fontsize=7.5, loc="left")
         ax2 = fig.add_subplot(2, cols, cols + j + 1, projection="3d")

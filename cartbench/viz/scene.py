@@ -25,6 +25,10 @@ from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 from cartbench.metrics.manipulation import rigid_transforms
 
+#: Half length of a drawn revolute axis and length of a drawn prismatic arrow, D.
+AXIS_HALF_LENGTH_D = 0.35
+PRISMATIC_ARROW_D = 0.3
+
 
 @dataclass(frozen=True)
 class JointView:
@@ -97,6 +101,25 @@ class SampleScene:
     @property
     def layers(self) -> list[Layer]:
         return ([self.truth] if self.truth is not None else []) + self.predictions
+
+
+def joint_anchor(scene: SampleScene, layer: Layer, c: int) -> np.ndarray:
+    """Where command ``c``'s joint is drawn from (3,) D: the centroid of the part the layer moves,
+    or the command point when it moves none."""
+    sel = layer.point_part == layer.moved_part[c]
+    if layer.moved_part[c] > 0 and sel.any():
+        return scene.points[sel].mean(axis=0)
+    return scene.command_points[c]
+
+
+def joint_segment(joint: JointView, anchor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (3,) D of a drawn joint: a revolute axis centred on the point of its line
+    nearest ``anchor``; a prismatic arrow from ``anchor`` along the axis."""
+    u = joint.axis
+    if joint.joint_type == "revolute":
+        centre = joint.pivot + float(np.dot(anchor - joint.pivot, u)) * u
+        return centre - AXIS_HALF_LENGTH_D * u, centre + AXIS_HALF_LENGTH_D * u
+    return anchor, anchor + PRISMATIC_ARROW_D * u
 
 
 def move_parts(points: np.ndarray, point_part: np.ndarray, joints: Sequence[JointView | None],

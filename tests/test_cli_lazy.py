@@ -25,6 +25,15 @@ def test_build_parser_imports_no_torch_and_no_method():
     assert _loaded() == []
 
 
+def test_build_parser_imports_no_drawing_or_simulation_library():
+    code = ("import json, sys\nimport cartbench.cli.main as m\nm.build_parser()\n"
+            "print(json.dumps(sorted({k.split('.')[0] for k in sys.modules} & {'matplotlib', "
+            "'pybullet', 'trimesh', 'h5py', 'numpy', 'pandas'})))")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                         text=True).stdout
+    assert json.loads(out.strip().splitlines()[-1]) == []
+
+
 def test_methods_command_imports_no_method(capsys):
     loaded = _loaded("m.main(['methods'])")
     assert loaded == []

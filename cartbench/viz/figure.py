@@ -123,7 +123,7 @@ def draw_scene(scene: SampleScene, *, dpi: int = 90, point_size: float = 2.0):
                       loc="left")
     fig.suptitle(_command_line(scene) + "\nsolid red: joint of the column; dashed black: true "
                  "joint; lengths in D", fontsize=8.5)
-    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.86, wspace=0.02, hspace=0.12)
+    fig.subplots_adjust(left=0.02, right=0.99, bottom=0.03, top=0.86, wspace=0.04, hspace=0.12)
     return fig
 
 

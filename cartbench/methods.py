@@ -46,10 +46,6 @@ class MethodInfo:
     needs_labels: bool = False
     source: str = field(default="builtin", compare=False)
 
-    @property
-    def builtin(self) -> bool:
-        return self.source == "builtin"
-
     def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,

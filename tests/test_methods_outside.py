@@ -148,6 +148,26 @@ def test_bad_import_paths_say_what_is_wrong(outside_package, tiny_split, tmp_pat
         assert "Traceback" not in r.stderr
 
 
+def test_a_broken_entry_point_is_reported_not_fatal(outside_package, tmp_path):
+    dist = tmp_path / "cb_broken-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: cb-broken\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(
+        "[cartbench.methods]\nwrong-name = cb_outside.method:MeanMotion\n"
+        "geometric = cb_outside.method:MeanMotion\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(outside_package), str(tmp_path),
+                                                        str(ROOT)])}
+    r = subprocess.run([sys.executable, "-m", "cartbench", "methods", "--json"],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    names = [m["name"] for m in json.loads(r.stdout)]
+    assert "outside-mean-motion" in names and "wrong-name" not in names
+    assert names.count("geometric") == 1
+    assert ("expected the class cb_outside.method:MeanMotion to have name 'wrong-name', got "
+            "'outside-mean-motion'") in r.stderr
+    assert "entry point 'geometric' (cb-broken) is ignored" in r.stderr
+
+
 def test_builtin_table_holds_import_paths_resolved_on_use():
     assert all(":" in info.target and info.target.startswith("baselines.")
                for info in BUILTIN_METHODS.values())

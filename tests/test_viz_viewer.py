@@ -68,6 +68,9 @@ def test_sample_choice_and_errors(tiny_split, tmp_path, capsys):
     out = tmp_path / "one.html"
     assert main(["viewer", str(tiny_split["test"]), "--sample", "1", "--out", str(out)]) == 0
     assert len(_payload(out)["samples"]) == 1
+    again = tmp_path / "again.html"
+    assert main(["viewer", str(tiny_split["test"]), "--sample", "1", "--out", str(again)]) == 0
+    assert again.read_bytes() == out.read_bytes()
     assert main(["viewer", str(tiny_split["test"]), "--sample", "x/y/1", "--out",
                  str(tmp_path / "bad.html")]) == 2
     assert "expected --sample to be a sample id" in capsys.readouterr().err

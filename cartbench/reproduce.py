@@ -1,11 +1,14 @@
-"""``cartbench reproduce``: the paper's Tables 1-3 rebuilt here, with its baselines trained here.
+"""``cartbench reproduce``: the paper's Tables 1-3 and Fig. 7, its baselines trained here.
 
-Two data sets, each generated from a built-in preset into ``<out>/<set>/data``:
+Three data sets, each generated from a built-in preset (canonical track) into
+``<out>/<set>/data``:
 
 - ``tables12`` (preset ``default``, or ``--preset``): Cart, Cart w/o TTSA, State Difference,
   Associated Points, ANCSH* and Ditto* (Tables 1-2);
 - ``table3`` (preset ``unseen``: trained on cabinet, tested on oven and fridge): Cart, Cart w/o
-  TTSA and Ditto*, the rows of the paper's Table 3.
+  TTSA and Ditto*, the rows of the paper's Table 3;
+- ``figure7`` (preset ``default-k5``: K = 5 state nodes): Cart and Cart w/o TTSA, the error by
+  target state node of the paper's Fig. 7.
 
 Every learning method trains with its own recipe (``recipe``: ``default`` fits a 2-core CPU in
 at most about 30 minutes per method on the default preset; ``paper`` is the GPU scale) into
@@ -13,7 +16,10 @@ at most about 30 minutes per method on the default preset; ``paper`` is the GPU 
 Difference and Associated Points take Cart's Seg-Net (``segnet_from``), as the paper's
 baselines do. Cart w/o TTSA reads Cart's checkpoint. Each method then predicts on the public
 test file (inputs only; the after-cloud for Ditto*) and is scored against the private labels;
-the tables print with the paper's numbers beside ours and go to ``<out>/<set>/tables.txt``.
+each method's own tables go to ``<out>/<set>/tables.txt``. Last, the paper's layout
+(:mod:`cartbench.evaluation.paper_layout`: one row per method, each cell ours beside the
+paper's) is printed and written to ``<out>/paper_tables.{txt,md,json}``, with Fig. 7 as
+``<out>/figure7.png``.
 
 Interrupted, the same command goes on where it stopped: data generation resumes by shard, a
 finished training (``final/``) is kept and an unfinished one resumes from its last checkpoint,
@@ -32,6 +38,9 @@ from cartbench.errors import CartbenchError
 TABLES12_METHODS = ("cart", "cart-no-ttsa", "state-difference", "associated-points", "ancsh",
                     "ditto")
 TABLE3_METHODS = ("cart", "cart-no-ttsa", "ditto")
+FIGURE7_METHODS = ("cart", "cart-no-ttsa")
+#: Every data set, in the order they run.
+ALL_SETS = ("tables12", "table3", "figure7")
 #: Training order: a method that shares another's network comes after it.
 TRAIN_ORDER = ("cart", "state-difference", "associated-points", "ancsh", "ditto")
 #: Methods that take Cart's trained Seg-Net instead of training their own.
@@ -48,10 +57,11 @@ class DataSet:
     methods: tuple[str, ...]
 
 
-def data_sets(preset: str = "default", which: Sequence[str] = ("tables12", "table3"),
-              table3_preset: str = "unseen") -> list[DataSet]:
+def data_sets(preset: str = "default", which: Sequence[str] = ALL_SETS,
+              table3_preset: str = "unseen", figure7_preset: str = "default-k5") -> list[DataSet]:
     known = {"tables12": DataSet("tables12", preset, TABLES12_METHODS),
-             "table3": DataSet("table3", table3_preset, TABLE3_METHODS)}
+             "table3": DataSet("table3", table3_preset, TABLE3_METHODS),
+             "figure7": DataSet("figure7", figure7_preset, FIGURE7_METHODS)}
     unknown = [w for w in which if w not in known]
     if unknown:
         raise CartbenchError(f"expected tables among {sorted(known)}, got {unknown}")
@@ -151,8 +161,27 @@ def render_tables(results: dict[str, object]) -> str:
     return "\n".join([*blocks, summary_table(infos)]) + "\n"
 
 
+def write_paper_layout(out: Path, reports: dict[str, dict[str, dict]]) -> str:
+    """The paper's layout of every finished data set's reports into ``out``; returns the text."""
+    import json
+
+    from cartbench.evaluation.paper_layout import paper_layout, render_markdown, render_text
+
+    layout = paper_layout(reports.get("tables12"), reports.get("table3"),
+                          reports.get("figure7"))
+    text = render_text(layout)
+    (out / "paper_tables.txt").write_text(text)
+    (out / "paper_tables.md").write_text(render_markdown(layout))
+    (out / "paper_tables.json").write_text(json.dumps(layout, indent=1, sort_keys=True) + "\n")
+    if reports.get("figure7"):
+        from cartbench.viz.plots import plot_figure7
+
+        plot_figure7(reports["figure7"], out / "figure7.png")
+    return text
+
+
 def reproduce(out_dir: str | Path, *, preset: str = "default", recipe: str = "default",
-              which: Sequence[str] = ("tables12", "table3"), device: str = "cpu",
+              which: Sequence[str] = ALL_SETS, device: str = "cpu",
               workers: int = 2, progress: bool = True,
               say: Callable[[str], None] = print) -> dict[str, dict[str, object]]:
     """Generate, train, predict, evaluate and print; returns ``{set: {method: result}}``."""
@@ -163,6 +192,7 @@ def reproduce(out_dir: str | Path, *, preset: str = "default", recipe: str = "de
     check_recipe(recipe)
     sets = data_sets(preset, which)
     done: dict[str, dict[str, object]] = {}
+    reports: dict[str, dict[str, dict]] = {}
     for ds in sets:
         root = out / ds.name
         say(f"[{ds.name}] data: preset {ds.preset!r} in {root / 'data'}")
@@ -179,4 +209,15 @@ def reproduce(out_dir: str | Path, *, preset: str = "default", recipe: str = "de
         say(text)
         say(f"[{ds.name}] tables in {root / 'tables.txt'}, reports in {root / 'reports'}")
         done[ds.name] = results
+        reports[ds.name] = {name: _read_report(root / "reports" / f"{name}.json")
+                            for name in ds.methods}
+    say(write_paper_layout(out, reports))
+    say(f"paper layout in {out / 'paper_tables.md'} (.txt, .json)"
+        + (f", Fig. 7 in {out / 'figure7.png'}" if "figure7" in reports else ""))
     return done
+
+
+def _read_report(path: Path) -> dict:
+    import json
+
+    return json.loads(path.read_text())

@@ -24,7 +24,7 @@ def test_the_paper_rows_and_the_shared_segnet(tmp_path):
     assert TABLES12_METHODS == ("cart", "cart-no-ttsa", "state-difference",
                                 "associated-points", "ancsh", "ditto")
     assert TABLE3_METHODS == ("cart", "cart-no-ttsa", "ditto")
-    assert [d.preset for d in data_sets()] == ["default", "unseen"]
+    assert [d.preset for d in data_sets()] == ["default", "unseen", "default-k5"]
     assert train_config("state-difference", "default", tmp_path) == {
         "recipe": "default", "segnet_from": str(tmp_path / "cart")}
     assert train_config("ditto", "paper", tmp_path) == {"recipe": "paper"}

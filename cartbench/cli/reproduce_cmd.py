@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 
 NAME = "reproduce"
-HELP = ("rebuild Tables 1-3: generate the default and unseen presets, train Cart, State "
-        "Difference, Associated Points, ANCSH* and Ditto* with their recipes, evaluate beside "
-        "the paper (resumable)")
+HELP = ("rebuild Tables 1-3 and Fig. 7: generate the default, unseen and default-k5 presets, "
+        "train Cart, State Difference, Associated Points, ANCSH* and Ditto* with their recipes, "
+        "print the paper's layout with its numbers beside ours (resumable)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -20,8 +20,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--recipe", default="default", choices=RECIPES,
                    help="every method's training recipe: default (2-core CPU, about 30 min "
                         "per method), paper (GPU scale, use --device cuda), tiny (smoke run)")
-    p.add_argument("--tables", default="tables12,table3",
-                   help="comma-separated: tables12 (Tables 1-2), table3 (unseen categories)")
+    p.add_argument("--tables", default="tables12,table3,figure7",
+                   help="comma-separated: tables12 (Tables 1-2), table3 (unseen categories), "
+                        "figure7 (K = 5 state nodes)")
     p.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
     p.add_argument("--workers", type=int, default=2, help="generation processes (default 2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -209,4 +209,35 @@ def plot_reports(paths: Sequence[str | os.PathLike], out: str | os.PathLike, *,
                  f"{data.get('file', '?')}, {data.get('track', '?')} track", fontsize=10,
                  x=0.01, ha="left")
     fig.tight_layout(rect=(0, 0, 1, 0.95))
+    return _save(fig, out, dpi)
+
+
+def plot_figure7(reports: Mapping[str, dict], out: str | os.PathLike, *, dpi: int = 90) -> Path:
+    """Fig. 7 as a plot: per target state node, each method's revolute motion error (mean, deg;
+    the angle between the manipulated and the true state) and the share of its revolute
+    commands within 2 deg (%). ``reports``: ``{method: cartbench evaluate --json report}``."""
+    if not reports:
+        raise CartbenchError("expected at least one report for Fig. 7, got none")
+    plt = _pyplot()
+    K = max(int(r["by_state_node"]["K"]) for r in reports.values())
+    x = np.arange(K)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), dpi=dpi)
+    for name, rep in reports.items():
+        rows = rep["by_state_node"]["rows"]
+        for ax, key in zip(axes, ("motion_revolute_deg", "within_2deg_pct"), strict=True):
+            ys = [rows.get(str(k), {}).get(key) for k in range(K)]
+            ax.plot(x, [np.nan if y is None else y for y in ys], marker="o", label=name)
+    for ax, ylabel in zip(axes, ("revolute motion error, mean (deg)",
+                                 "revolute commands within 2 deg (%)"), strict=True):
+        ax.set_xticks(x)
+        ax.set_xticklabels([f"T_{k}\n(s = {k}/{K - 1})" for k in range(K)], fontsize=8)
+        ax.set_ylabel(ylabel, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[1].set_ylim(0, 100)
+    axes[0].set_ylim(bottom=0)
+    axes[0].legend(fontsize=8)
+    data = next(iter(reports.values())).get("data", {})
+    fig.suptitle(f"Fig. 7: error by target state node (K = {K}); data {data.get('file', '?')}, "
+                 f"{data.get('track', '?')} track", fontsize=10, x=0.01, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
     return _save(fig, out, dpi)

@@ -10,6 +10,9 @@ upgraded step by step to :data:`LATEST`. A database newer than this code is refu
   report as JSON), sample_rows (per-sample metric rows).
 - v3: submissions.track (the track the predictions were made on; NULL for a file refused before
   it was read, ``rotated`` for rows scored before tracks were recorded).
+- v4: submissions.input_kind (``single`` or ``pair``: which public file the predictions answered;
+  ``single`` for rows scored before), and the scoring queue's lease: lease_owner, lease_until
+  (seconds since the epoch, UTC) and attempts (how many times a worker claimed the row).
 """
 
 from __future__ import annotations
@@ -103,7 +106,16 @@ def _v3(conn: Connection) -> None:
     conn.execute(sa.text("UPDATE submissions SET track = 'rotated' WHERE status = 'scored'"))
 
 
-MIGRATIONS: tuple[Callable[[Connection], None], ...] = (_v1, _v2, _v3)
+def _v4(conn: Connection) -> None:
+    conn.execute(sa.text("ALTER TABLE submissions ADD COLUMN input_kind VARCHAR(8)"))
+    conn.execute(sa.text("UPDATE submissions SET input_kind = 'single' WHERE status = 'scored'"))
+    conn.execute(sa.text("ALTER TABLE submissions ADD COLUMN lease_owner VARCHAR(80)"))
+    conn.execute(sa.text("ALTER TABLE submissions ADD COLUMN lease_until FLOAT"))
+    conn.execute(sa.text("ALTER TABLE submissions ADD COLUMN attempts INTEGER NOT NULL DEFAULT 0"))
+    conn.execute(sa.text("CREATE INDEX ix_submissions_status ON submissions (status)"))
+
+
+MIGRATIONS: tuple[Callable[[Connection], None], ...] = (_v1, _v2, _v3, _v4)
 LATEST = len(MIGRATIONS)
 
 _VERSION = sa.Table(

@@ -24,6 +24,7 @@ from leaderboard.columns import TABLES, Column, Table, columns_of, paper_rows, r
 from leaderboard.rules import safe_url
 
 DASH = "-"
+INPUT_LABELS = {"single": "single (one cloud)", "pair": "pair (with the after-cloud)"}
 TITLE = "cartbench leaderboard"
 REFERENCE_NOTE = (
     "Rows marked 'paper' are the numbers printed in the Cart paper (CVPR 2023), shown for "
@@ -43,6 +44,8 @@ class Entry:
     code_url: str | None
     day: str
     track: str
+    #: ``single`` (one cloud) or ``pair`` (also the after-cloud): the public file answered.
+    input_kind: str
     values: dict[str, float | None]
 
 
@@ -56,7 +59,7 @@ def entries(board) -> list[Entry]:
         s, v = rows[i]
         out.append(
             Entry(rank, i, s.team, s.method, s.description or "", s.paper_url, s.code_url, s.day,
-                  s.track or "?", v)
+                  s.track or "?", s.input_kind or "single", v)
         )
     return out
 
@@ -112,10 +115,12 @@ def _html_table(table: Table, items: list[Entry], paper: dict) -> str:
     n = 0
     for e in items:
         method = _link(e.code_url, e.method)
+        if e.input_kind == "pair":
+            method += ' <span class="input">(pair input)</span>'
         if safe_url(e.paper_url):
             method += f" [{_link(e.paper_url, 'paper')}]"
         body.append(
-            f'<tr class="entry" data-id="{e.id}" data-order="{n}">'
+            f'<tr class="entry" data-id="{e.id}" data-input="{_e(e.input_kind)}" data-order="{n}">'
             f'<td class="num" data-v="{e.rank}">{e.rank}</td>'
             f"<td>{_e(e.team)}</td><td>{method}</td>"
             + "".join(_td(e.values.get(c.key), c) for c in cols)
@@ -148,14 +153,16 @@ def _html_entries(items: list[Entry]) -> str:
         rows.append(
             f'<tr data-order="{e.rank - 1}"><td class="num" data-v="{e.rank}">{e.rank}</td>'
             f'<td class="num" data-v="{e.id}">{e.id}</td><td>{_e(e.team)}</td>'
-            f"<td>{_e(e.method)}</td><td>{_e(e.track)}</td><td>{_e(e.day)}</td><td>{links}</td>"
+            f"<td>{_e(e.method)}</td><td>{_e(INPUT_LABELS.get(e.input_kind, e.input_kind))}</td>"
+            f"<td>{_e(e.track)}</td><td>{_e(e.day)}</td><td>{links}</td>"
             f'<td><div class="desc">{_e(e.description)}</div></td></tr>'
         )
     return (
         '<section id="entries">\n<h2>Submissions</h2>\n<table class="board" data-table="entries">\n'
         '<thead><tr><th data-sortable data-better="lower">Rank</th>'
         '<th data-sortable data-better="lower">ID</th><th data-sortable data-type="text">Team</th>'
-        '<th data-sortable data-type="text">Method</th><th>Track</th><th>Submitted (UTC)</th>'
+        '<th data-sortable data-type="text">Method</th><th>Input</th><th>Track</th>'
+        "<th>Submitted (UTC)</th>"
         "<th>Links</th><th>Description</th></tr></thead>\n<tbody>\n"
         + "\n".join(rows)
         + "\n</tbody>\n</table>\n</section>"
@@ -184,7 +191,9 @@ def render_html(items: list[Entry], info: dict) -> str:
         f'{_e(info["fingerprint"])}, '
         f"{_e(str(info['num_samples']))} samples; {len(items)} scored submissions, ranked by "
         "Table 1 average axis-direction error (then revolute motion error, then the earlier "
-        f"submission). Click a header to sort. {_e(REFERENCE_NOTE)}</p>"
+        "submission). Single-input entries answered the public file without the after-cloud; "
+        "pair-input entries (marked) answered the one with it. Click a header to sort. "
+        f"{_e(REFERENCE_NOTE)}</p>"
     )
     return Template(_template("page.html")).substitute(
         title=_e(TITLE),
@@ -226,6 +235,8 @@ def _md_table(table: Table, items: list[Entry], paper: dict) -> str:
     ]
     for e in items:
         cells = [str(e.rank), md_text(e.team), _md_link(e.code_url, e.method)]
+        if e.input_kind == "pair":
+            cells[2] += " (pair input)"
         cells += [fmt(e.values.get(c.key), c) for c in cols]
         lines.append("| " + " | ".join(cells) + " |")
     for name, values in paper_rows(table, paper):
@@ -253,27 +264,39 @@ def render_markdown(items: list[Entry], info: dict) -> str:
                     "scored on the unseen-category split only."]  # fmt: skip
             continue
         out.append(_md_table(t, items, paper))
-    out += ["", "### Submissions", "", "| Rank | ID | Team | Method | Track | Submitted (UTC) | "
-            "Links | Description |", "|---:|---:|---|---|---|---|---|---|"]  # fmt: skip
+    out += ["", "### Submissions", "", "| Rank | ID | Team | Method | Input | Track | "
+            "Submitted (UTC) | Links | Description |",
+            "|---:|---:|---|---|---|---|---|---|---|"]  # fmt: skip
     for e in items:
         links = " ".join(
             _md_link(u, label) for u, label in ((e.paper_url, "paper"), (e.code_url, "code"))
             if safe_url(u)
         )  # fmt: skip
         out.append(
-            f"| {e.rank} | {e.id} | {md_text(e.team)} | {md_text(e.method)} | {e.track} | "
+            f"| {e.rank} | {e.id} | {md_text(e.team)} | {md_text(e.method)} | "
+            f"{md_text(INPUT_LABELS.get(e.input_kind, e.input_kind))} | {e.track} | "
             f"{e.day} | {links} | "
             f"{md_text(e.description)} |"
         )
     return "\n".join(out) + "\n"
 
 
+def board_info(board) -> dict:
+    """What the page says about the board's split (public facts only)."""
+    cfg = board.config()
+    return {"fingerprint": f"{cfg.fingerprints['single']} (single input), "
+            f"{cfg.fingerprints['pair']} (pair input)",
+            "track": cfg.track, "num_samples": cfg.num_samples}  # fmt: skip
+
+
+def page_html(board) -> str:
+    """The board's page as served by the HTTP service (the same bytes as ``index.html``)."""
+    return render_html(entries(board), board_info(board))
+
+
 def render(board, out_dir: str | os.PathLike) -> list[Path]:
     """Write ``index.html`` and ``leaderboard.md`` of ``board`` into ``out_dir``."""
-    cfg = board.config()
-    s = board.store.settings()
-    info = {"fingerprint": cfg.labels_fingerprint, "track": cfg.track,
-            "num_samples": s.get("labels_num_samples", "?")}
+    info = board_info(board)
     items = entries(board)
     out = Path(out_dir)
     written = []

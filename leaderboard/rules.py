@@ -18,6 +18,19 @@ from urllib.parse import urlsplit
 
 from cartbench.errors import CartbenchError
 
+
+class NotAllowed(CartbenchError):
+    """Another team's file or submission (HTTP 403)."""
+
+
+class BadToken(NotAllowed):
+    """A wrong or missing token (HTTP 401)."""
+
+
+class NoSuchSubmission(NotAllowed):
+    """A submission id that does not exist (HTTP 404)."""
+
+
 DEFAULT_DAILY_QUOTA = 5
 #: Largest prediction file accepted, checked from the file size before reading it.
 DEFAULT_MAX_BYTES = 512 * 1024 * 1024

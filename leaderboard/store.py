@@ -9,6 +9,12 @@ Concurrency: every write runs in one transaction. On SQLite a transaction starts
 row is locked ``FOR UPDATE``. The digest column is UNIQUE, so the same file submitted twice at
 the same moment is stored once, and the quota count and the insert happen in one transaction.
 Times are ISO-8601 UTC strings (``2025-01-31T12:00:00Z``); ``day`` is the UTC date.
+
+Scoring queue: a ``received`` row waits for a worker. :meth:`Store.claim` gives the oldest one
+whose lease is free or ran out to one worker (``BEGIN IMMEDIATE`` on SQLite, ``FOR UPDATE SKIP
+LOCKED`` on PostgreSQL) and counts the attempt; the worker renews its lease while it scores, and
+its result is stored only while it still holds the lease, so a worker that dies leaves the row to
+the next one and a row is never scored twice. A SQLite database file is created 0600.
 """
 
 from __future__ import annotations
@@ -54,6 +60,10 @@ SUBMISSIONS = sa.Table(
     sa.Column("status_at", sa.String(32)),
     sa.Column("withdrawn", sa.Boolean),
     sa.Column("track", sa.String(16)),
+    sa.Column("input_kind", sa.String(8)),
+    sa.Column("lease_owner", sa.String(80)),
+    sa.Column("lease_until", sa.Float),
+    sa.Column("attempts", sa.Integer),
 )  # fmt: skip
 MESSAGES = sa.Table(
     "messages", md,
@@ -115,6 +125,20 @@ def db_url(board: str | os.PathLike, url: str | None = None) -> str:
     return f"sqlite:///{(Path(board) / 'leaderboard.sqlite').resolve()}"
 
 
+def _private_sqlite_file(engine: Engine) -> None:
+    """Create a SQLite database file readable by its owner only (0600) before SQLite opens it;
+    SQLite gives its journal files the database file's permissions."""
+    name = engine.url.database
+    if not name or name == ":memory:" or name.startswith("file:"):
+        return
+    path = Path(name)
+    try:
+        os.close(os.open(path, os.O_CREAT | os.O_WRONLY, 0o600))
+        os.chmod(path, 0o600)
+    except OSError as exc:
+        raise CartbenchError(f"leaderboard database {path}: cannot create: {exc}") from exc
+
+
 def _sqlite_setup(engine: Engine) -> None:
     @event.listens_for(engine, "connect")
     def _connect(dbapi_conn, _record):
@@ -138,13 +162,15 @@ class Store:
             self.engine = sa.create_engine(url, future=True)
         except (sa.exc.ArgumentError, ImportError) as exc:
             raise CartbenchError(f"leaderboard database: cannot use URL {url!r}: {exc}") from exc
-        if self.engine.dialect.name == "sqlite":
+        self.dialect = self.engine.dialect.name
+        if self.dialect == "sqlite":
+            _private_sqlite_file(self.engine)
             _sqlite_setup(self.engine)
         self.where = f"leaderboard database {self.engine.url.render_as_string(hide_password=True)}"
         try:
             with self.engine.begin() as conn:
                 self.version = migrations.upgrade(conn, where=self.where)
-        except sa.exc.OperationalError as exc:
+        except (sa.exc.OperationalError, sa.exc.InterfaceError) as exc:
             raise CartbenchError(f"{self.where}: cannot open: {exc.orig}") from exc
 
     def close(self) -> None:
@@ -180,6 +206,10 @@ class Store:
     def team(self, name: str):
         with self.engine.connect() as conn:
             return conn.execute(sa.select(TEAMS).where(TEAMS.c.name == name)).first()
+
+    def team_by_token_hash(self, token_hash: str):
+        with self.engine.connect() as conn:
+            return conn.execute(sa.select(TEAMS).where(TEAMS.c.token_hash == token_hash)).first()
 
     def team_by_id(self, team_id: int):
         with self.engine.connect() as conn:
@@ -242,7 +272,9 @@ class Store:
                             f"team quota: expected at most {quota} counted submissions on "
                             f"{fields['day']} (UTC), got {used} already; try again tomorrow (UTC)"
                         )
-                r = conn.execute(SUBMISSIONS.insert().values(withdrawn=False, **fields))
+                r = conn.execute(
+                    SUBMISSIONS.insert().values(withdrawn=False, attempts=0, **fields)
+                )
                 sub_id = int(r.inserted_primary_key[0])
                 self._add_messages(conn, sub_id, messages)
                 return sub_id, True
@@ -264,16 +296,41 @@ class Store:
                 ],
             )  # fmt: skip
 
-    def set_status(self, sub_id: int, status: str, now: str, messages: list[Message] = ()) -> None:
+    def _holds_lease(self, conn: Connection, sub_id: int, owner: str | None) -> bool:
+        """True when ``owner`` is None (an operator's change) or still holds the row's lease."""
+        q = sa.select(SUBMISSIONS.c.status, SUBMISSIONS.c.lease_owner).where(
+            SUBMISSIONS.c.id == sub_id
+        )
+        if self.dialect != "sqlite":
+            q = q.with_for_update()
+        row = conn.execute(q).first()
+        if row is None:
+            return False
+        return owner is None or (row.status == "received" and row.lease_owner == owner)
+
+    def set_status(
+        self,
+        sub_id: int,
+        status: str,
+        now: str,
+        messages: list[Message] = (),
+        *,
+        owner: str | None = None,
+    ) -> bool:
+        """Set the status (and add messages); with ``owner``, only while it holds the lease.
+        Returns whether the row was changed."""
         if status not in STATUSES:
             raise CartbenchError(f"expected a status in {STATUSES}, got {status!r}")
         with self.engine.begin() as conn:
+            if not self._holds_lease(conn, sub_id, owner):
+                return False
             conn.execute(
                 SUBMISSIONS.update()
                 .where(SUBMISSIONS.c.id == sub_id)
-                .values(status=status, status_at=now)
+                .values(status=status, status_at=now, lease_owner=None, lease_until=None)
             )
             self._add_messages(conn, sub_id, list(messages))
+            return True
 
     def store_results(
         self,
@@ -282,9 +339,18 @@ class Store:
         report: dict,
         sample_rows: list[dict],
         now: str,
-    ) -> None:
-        """Replace the results of a submission and mark it scored, in one transaction."""
+        *,
+        owner: str | None = None,
+    ) -> bool:
+        """Replace the results of a submission and mark it scored, in one transaction.
+
+        With ``owner`` (a worker), nothing is written unless that worker still holds the row's
+        lease: a worker whose lease ran out and was given to another never stores a second
+        result. Returns whether the results were stored.
+        """
         with self.engine.begin() as conn:
+            if not self._holds_lease(conn, sub_id, owner):
+                return False
             for t in (RESULTS, REPORTS, SAMPLE_ROWS):
                 conn.execute(t.delete().where(t.c.submission_id == sub_id))
             conn.execute(
@@ -314,7 +380,81 @@ class Store:
             conn.execute(
                 SUBMISSIONS.update()
                 .where(SUBMISSIONS.c.id == sub_id)
-                .values(status="scored", status_at=now)
+                .values(status="scored", status_at=now, lease_owner=None, lease_until=None)
+            )
+            return True
+
+    # the scoring queue -------------------------------------------------------------------
+    def claim(
+        self,
+        owner: str,
+        now: float,
+        lease_s: float,
+        *,
+        sub_id: int | None = None,
+        max_attempts: int | None = None,
+    ):
+        """Take the oldest ``received`` submission whose lease is free or ran out (or ``sub_id``
+        only) for ``owner`` until ``now + lease_s`` (seconds since the epoch); returns the row as
+        claimed, or None. A row claimed ``max_attempts`` times already is marked ``failed``
+        instead (a file that kills every worker must not hold the queue)."""
+        free = sa.or_(SUBMISSIONS.c.lease_until.is_(None), SUBMISSIONS.c.lease_until < now)
+        while True:
+            with self.engine.begin() as conn:
+                q = sa.select(SUBMISSIONS.c.id, SUBMISSIONS.c.attempts).where(
+                    SUBMISSIONS.c.status == "received", free
+                )
+                if sub_id is not None:
+                    q = q.where(SUBMISSIONS.c.id == sub_id)
+                q = q.order_by(SUBMISSIONS.c.id).limit(1)
+                if self.dialect != "sqlite":
+                    q = q.with_for_update(skip_locked=True)
+                row = conn.execute(q).first()
+                if row is None:
+                    return None
+                attempts = int(row.attempts or 0)
+                if max_attempts is not None and attempts >= max_attempts:
+                    conn.execute(
+                        SUBMISSIONS.update()
+                        .where(SUBMISSIONS.c.id == row.id)
+                        .values(status="failed", lease_owner=None, lease_until=None)
+                    )
+                    self._add_messages(conn, int(row.id), [Message(
+                        "error", "scoring",
+                        f"scoring stopped: expected a result within {max_attempts} attempts, "
+                        f"got a scorer that stopped {attempts} times",
+                    )])  # fmt: skip
+                    continue
+                conn.execute(
+                    SUBMISSIONS.update()
+                    .where(SUBMISSIONS.c.id == row.id)
+                    .values(lease_owner=owner, lease_until=now + lease_s, attempts=attempts + 1)
+                )
+                return conn.execute(
+                    sa.select(SUBMISSIONS).where(SUBMISSIONS.c.id == row.id)
+                ).first()
+
+    def renew(self, sub_id: int, owner: str, until: float) -> bool:
+        """Extend ``owner``'s lease on ``sub_id``; False when the lease is no longer its own."""
+        with self.engine.begin() as conn:
+            r = conn.execute(
+                SUBMISSIONS.update()
+                .where(
+                    SUBMISSIONS.c.id == sub_id,
+                    SUBMISSIONS.c.lease_owner == owner,
+                    SUBMISSIONS.c.status == "received",
+                )
+                .values(lease_until=until)
+            )
+            return r.rowcount == 1
+
+    def queued(self) -> int:
+        """Submissions waiting for a score (``received``)."""
+        with self.engine.connect() as conn:
+            return int(
+                conn.execute(
+                    sa.select(sa.func.count()).where(SUBMISSIONS.c.status == "received")
+                ).scalar()
             )
 
     def update_submission(self, sub_id: int, **values) -> None:

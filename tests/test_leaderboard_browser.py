@@ -34,11 +34,12 @@ def site(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("browser")
     split = make_split(tmp / "split")
     board = Board(tmp / "board")
-    board.init(split.private)
-    tok = board.add_team("alpha")
+    cfg, admin = board.init(split.full)
+    tok = board.add_team("alpha", admin_token=admin)
     ids = []
     for seed, noise in ((1, 0.3), (2, 0.01), (3, 0.1)):
-        p = write_pred(split.full, tmp / f"p{seed}.h5", seed=seed, noise=noise, method=f"m{seed}")
+        labels = cfg.labels["pair" if seed == 3 else "single"]
+        p = write_pred(labels, tmp / f"p{seed}.h5", seed=seed, noise=noise, method=f"m{seed}")
         ids.append(board.submit(p, team="alpha", token=tok, method=f"method-{seed}").id)
     render(board, tmp / "site")
     values = {i: board.store.results(i) for i in ids}

@@ -207,10 +207,16 @@ def test_predictions_never_cross_tracks(both_tracks, tmp_path, capsys):
     # On the leaderboard the submission is invalid and names both tracks.
     from leaderboard.flow import Board
 
+    # A board takes a split made with a secret sample seed; this one's seed is set so.
+    secret = tmp_path / "test.h5"
+    shutil.copy(rotated / "test.h5", secret)
+    with h5py.File(secret, "a") as h:
+        cfg = json.loads(h.attrs["generator_config"])
+        h.attrs["generator_config"] = json.dumps({**cfg, "seed": 2**62 + 7}, sort_keys=True)
     board = Board(tmp_path / "board")
-    board.init(rotated / "test_private.h5")
+    _cfg, admin = board.init(secret)
     assert board.config().track == "rotated"
-    token = board.add_team("alpha")
+    token = board.add_team("alpha", admin_token=admin)
     out = board.submit(pred, team="alpha", token=token, method="oracle")
     assert out.status == "invalid"
     assert any(m.field == "data_track" and "'canonical'" in m.text for m in out.messages)

@@ -105,7 +105,7 @@ def build_hidden_split(full: str | os.PathLike, board_dir: Path) -> HiddenSplit:
     private_dir = board_dir / "private"
     public_dir = board_dir / "public"
     for d in (private_dir, public_dir):
-        d.mkdir(mode=0o700, exist_ok=True)
+        d.mkdir(mode=0o700, parents=True, exist_ok=True)
         os.chmod(d, 0o700)
     public_config = dict(info.generator_config)
     for key in WITHHELD_IN_PUBLIC:

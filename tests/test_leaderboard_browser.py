@@ -1,5 +1,7 @@
-"""The published page in a real headless browser (Debian's chromium + chromium-driver, selenium):
-it loads, shows one row per submission plus the paper's references, and sorts on a header click.
+"""The board's page in a real headless browser (Debian's chromium + chromium-driver, selenium),
+served by the HTTP service (uvicorn on 127.0.0.1, a free port): it loads, shows one row per
+submission plus the paper's references, marks the pair-input entry, and sorts on a header click.
+The served page is the rendered ``index.html``.
 
 Skipped, with the reason, only when chromium, chromedriver or selenium is absent, and never in
 CI (``CI=true``; .ci/run installs them), where their absence is a failure.
@@ -9,6 +11,10 @@ from __future__ import annotations
 
 import os
 import shutil
+import socket
+import threading
+import time
+import urllib.request
 
 import pytest
 from test_leaderboard_support import make_split, write_pred
@@ -31,6 +37,9 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
+    uvicorn = pytest.importorskip("uvicorn", reason="uvicorn is not installed")
+    from leaderboard.server import create_app
+
     tmp = tmp_path_factory.mktemp("browser")
     split = make_split(tmp / "split")
     board = Board(tmp / "board")
@@ -45,7 +54,22 @@ def site(tmp_path_factory):
     values = {i: board.store.results(i) for i in ids}
     ranking = board.ranking()
     board.close()
-    return tmp / "site" / "index.html", values, ranking
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(tmp / "board"), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        assert time.monotonic() < deadline and thread.is_alive(), "the service did not start"
+        time.sleep(0.05)
+    url = f"http://127.0.0.1:{port}/"
+    yield url, tmp / "site" / "index.html", values, ranking, ids[2]
+    server.should_exit = True
+    thread.join(timeout=30)
 
 
 @pytest.fixture(scope="module")
@@ -78,9 +102,17 @@ def _click(driver, table: str, key: str) -> None:
 
 
 def test_page_loads_and_sorts(site, driver):
-    page, values, ranking = site
-    driver.get(page.as_uri())
+    url, page, values, ranking, pair_id = site
+    with urllib.request.urlopen(url, timeout=30) as r:
+        assert r.read() == page.read_bytes()
+    driver.get(url)
     assert driver.title == "cartbench leaderboard"
+    marked = driver.execute_script(
+        "return Array.from(document.querySelectorAll('table[data-table=\"t1_axis\"] "
+        "tr[data-input=\"pair\"]')).map(r => [r.getAttribute('data-id'), "
+        "r.cells[2].textContent]);"
+    )
+    assert marked == [[str(pair_id), "method-3 (pair input)"]]
     rows = _rows(driver, "t1_motion")
     entries = [int(i) for kind, i in rows if kind == "entry"]
     refs = [m for kind, m in rows if kind == "reference"]

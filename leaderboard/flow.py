@@ -133,8 +133,18 @@ class Board:
     def configured(self) -> bool:
         return "fingerprint_pair" in self.store.settings()
 
+    def _refuse_labels_file_board(self, s: dict[str, str]) -> None:
+        if "labels_fingerprint" in s and "fingerprint_pair" not in s:
+            raise CartbenchError(
+                f"board {self.dir}: expected a board with its own hidden split, got one configured "
+                "with a labels file by an older cartbench (its labels may be rebuilt from a "
+                "preset's public seed, and it has no admin token): start a new board in another "
+                "folder with `cartbench leaderboard init --board DIR`"
+            )
+
     def check_new(self) -> None:
         """Refuse to configure a board twice (the labels and quota are set once, at init)."""
+        self._refuse_labels_file_board(self.store.settings())
         if self.configured():
             cfg = self.config()
             raise CartbenchError(
@@ -174,6 +184,7 @@ class Board:
 
     def config(self) -> BoardConfig:
         s = self.store.settings()
+        self._refuse_labels_file_board(s)
         if "fingerprint_pair" not in s:
             raise CartbenchError(
                 f"board {self.dir}: expected a configured board, got none: run "

@@ -234,6 +234,15 @@ def test_operator_actions_need_the_admin_token(tmp_path, split, preds):
     assert b.add_team("gamma", admin_token=s.admin).startswith("cbt_")
 
 
+def test_a_board_configured_with_a_labels_file_is_not_reused(tmp_path, split):
+    b = Board(tmp_path / "board")
+    b.store.set_settings({"labels_path": str(split.private), "labels_fingerprint": "sha256:ab",
+                          "daily_quota": "5", "max_bytes": "100"})  # fmt: skip
+    for call in (b.config, lambda: b.init(split.full)):
+        with pytest.raises(CartbenchError, match="configured with a labels file"):
+            call()
+
+
 def test_no_team_side_option_names_a_labels_file():
     parser = build_parser()
     sub = parser._subparsers._group_actions[0].choices["leaderboard"]

@@ -15,7 +15,8 @@ Routes (a team authenticates with ``Authorization: Bearer <team token>``):
   them with its messages and numbers; ``POST /api/submissions/{id}/withdraw``;
   ``POST /api/submissions/{id}/rename?method=M``.
 
-Errors are JSON ``{"error": "..."}``: 400 bad input, 401 wrong or no token, 403 another team's
+Errors are JSON ``{"error": "..."}``: 400 bad input (also a missing or malformed query parameter
+or id), 401 wrong or no token, 403 another team's
 file or submission, 404 no such submission; an unexpected failure is a 500 with no traceback.
 """
 
@@ -27,6 +28,7 @@ from pathlib import Path
 
 from fastapi import FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
 
 from cartbench.errors import CartbenchError
@@ -87,6 +89,15 @@ def create_app(board_dir: str | os.PathLike, db: str | None = None) -> FastAPI:
     async def _cartbench_error(_request: Request, exc: CartbenchError):
         return JSONResponse({"error": str(exc)}, status_code=_status_of(exc))
 
+    @app.exception_handler(RequestValidationError)
+    async def _bad_request(_request: Request, exc: RequestValidationError):
+        problems = "; ".join(
+            f"{'.'.join(str(p) for p in e.get('loc', ()))}: expected a valid value, got none "
+            f"or another ({e.get('msg', 'invalid')})"
+            for e in exc.errors()
+        )
+        return JSONResponse({"error": problems}, status_code=400)
+
     @app.exception_handler(Exception)
     async def _unexpected(_request: Request, exc: Exception):
         return JSONResponse(
@@ -106,7 +117,7 @@ def create_app(board_dir: str | os.PathLike, db: str | None = None) -> FastAPI:
 
     @app.get("/api/board")
     async def ranked():
-        from leaderboard.render import board_info, entries
+        from leaderboard.render import entries
 
         items = await run_in_threadpool(entries, board)
         cfg = board.config()
@@ -116,7 +127,6 @@ def create_app(board_dir: str | os.PathLike, db: str | None = None) -> FastAPI:
             "fingerprints": cfg.fingerprints,
             "ranked_by": "Table 1 average axis-direction error (degrees), then revolute motion "
             "error (degrees), then the earlier submission",
-            "note": board_info(board)["fingerprint"],
             "entries": [
                 {"rank": e.rank, "id": e.id, "team": e.team, "method": e.method,
                  "input_kind": e.input_kind, "track": e.track, "day": e.day,

@@ -337,7 +337,10 @@ def test_bad_uploads_get_clear_errors_and_leave_nothing(service, tmp_path, preds
     code, body = client.upload(url, token, preds["t3"][0], method="m\x01")
     assert code == 400 and "method name" in body["error"]
     assert _stored(b) == before
-    assert _raw(url, "POST", "/api/submissions", b"x", auth)[0] == 422  # no method name
+    code, body = _raw(url, "POST", "/api/submissions", b"x", auth)  # no method name
+    assert code == 400 and "query.method" in body["error"], body
+    code, body = client.get(url, token, "/api/submissions/first")
+    assert code == 400 and "path.sub_id" in body["error"], body
     # Recorded for the team (junk, declared big, streamed big), none counted.
     team = b.team("t3")
     assert [r.status for r in b.store.submissions(team.id)] == ["invalid"] * 3

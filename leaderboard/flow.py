@@ -125,6 +125,7 @@ class Board:
         except OSError as exc:
             raise CartbenchError(f"{self.dir}: cannot use as the board directory: {exc}") from exc
         self.store = Store(db_url(self.dir, db))
+        self._inputs: dict = {}
 
     def close(self) -> None:
         self.store.close()
@@ -415,7 +416,7 @@ class Board:
             owner = f"submit-{os.getpid()}-{secrets.token_hex(4)}"
             row = self.store.claim(owner, time.time(), DEFAULT_LEASE_S, sub_id=sub_id)
             if row is not None:
-                status = self.score_claimed(row, owner)
+                self.score_claimed(row, owner)
         row = self.submission(sub_id)
         return SubmitOutcome(
             sub_id, row.status, False, self.store.messages(sub_id),
@@ -453,12 +454,15 @@ class Board:
         fp = self._answered_fingerprint(stored)
         kind = next((k for k in INPUT_KINDS if cfg.fingerprints[k] == fp), "single")
         labels = cfg.labels[kind]
-        inputs = DataInputs.from_file(labels)
-        # Only inputs (ids, N, command counts, fingerprint) are used; no path reaches a message.
-        inputs = DataInputs(
-            inputs.sample_ids, inputs.command_count, inputs.num_points, inputs.fingerprint,
-            inputs.track, None,
-        )  # fmt: skip
+        inputs = self._inputs.get(kind)
+        if inputs is None:
+            full = DataInputs.from_file(labels)
+            # Only inputs (ids, N, command counts, fingerprint) are used; no path reaches a
+            # message. The labels never change once the board is configured.
+            inputs = self._inputs[kind] = DataInputs(
+                full.sample_ids, full.command_count, full.num_points, full.fingerprint,
+                full.track, None,
+            )  # fmt: skip
         rep = validate_against(stored, inputs)
         messages = [
             Message(m.level, m.field, redact(m.text, labels), m.sample_id) for m in rep.messages

@@ -1,5 +1,7 @@
-"""The published page in a real headless browser (Debian's chromium + chromium-driver, selenium):
-it loads, shows one row per submission plus the paper's references, and sorts on a header click.
+"""The board's page in a real headless browser (Debian's chromium + chromium-driver, selenium),
+served by the HTTP service (uvicorn on 127.0.0.1, a free port): it loads, shows one row per
+submission plus the paper's references, marks the pair-input entry, and sorts on a header click.
+The served page is the rendered ``index.html``.
 
 Skipped, with the reason, only when chromium, chromedriver or selenium is absent, and never in
 CI (``CI=true``; .ci/run installs them), where their absence is a failure.
@@ -9,6 +11,10 @@ from __future__ import annotations
 
 import os
 import shutil
+import socket
+import threading
+import time
+import urllib.request
 
 import pytest
 from test_leaderboard_support import make_split, write_pred
@@ -31,20 +37,39 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
+    uvicorn = pytest.importorskip("uvicorn", reason="uvicorn is not installed")
+    from leaderboard.server import create_app
+
     tmp = tmp_path_factory.mktemp("browser")
     split = make_split(tmp / "split")
     board = Board(tmp / "board")
-    board.init(split.private)
-    tok = board.add_team("alpha")
+    cfg, admin = board.init(split.full)
+    tok = board.add_team("alpha", admin_token=admin)
     ids = []
     for seed, noise in ((1, 0.3), (2, 0.01), (3, 0.1)):
-        p = write_pred(split.full, tmp / f"p{seed}.h5", seed=seed, noise=noise, method=f"m{seed}")
+        labels = cfg.labels["pair" if seed == 3 else "single"]
+        p = write_pred(labels, tmp / f"p{seed}.h5", seed=seed, noise=noise, method=f"m{seed}")
         ids.append(board.submit(p, team="alpha", token=tok, method=f"method-{seed}").id)
     render(board, tmp / "site")
     values = {i: board.store.results(i) for i in ids}
     ranking = board.ranking()
     board.close()
-    return tmp / "site" / "index.html", values, ranking
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(tmp / "board"), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        assert time.monotonic() < deadline and thread.is_alive(), "the service did not start"
+        time.sleep(0.05)
+    url = f"http://127.0.0.1:{port}/"
+    yield url, tmp / "site" / "index.html", values, ranking, ids[2]
+    server.should_exit = True
+    thread.join(timeout=30)
 
 
 @pytest.fixture(scope="module")
@@ -77,9 +102,17 @@ def _click(driver, table: str, key: str) -> None:
 
 
 def test_page_loads_and_sorts(site, driver):
-    page, values, ranking = site
-    driver.get(page.as_uri())
+    url, page, values, ranking, pair_id = site
+    with urllib.request.urlopen(url, timeout=30) as r:
+        assert r.read() == page.read_bytes()
+    driver.get(url)
     assert driver.title == "cartbench leaderboard"
+    marked = driver.execute_script(
+        "return Array.from(document.querySelectorAll('table[data-table=\"t1_axis\"] "
+        "tr[data-input=\"pair\"]')).map(r => [r.getAttribute('data-id'), "
+        "r.cells[2].textContent]);"
+    )
+    assert marked == [[str(pair_id), "method-3 (pair input)"]]
     rows = _rows(driver, "t1_motion")
     entries = [int(i) for kind, i in rows if kind == "entry"]
     refs = [m for kind, m in rows if kind == "reference"]

@@ -21,20 +21,12 @@ import numpy as np
 
 from cartbench.errors import CartbenchError
 from cartbench.viz.palette import matched_colour_index, point_colours, truth_colour_index
+from cartbench.viz.png import pyplot, save_png
 from cartbench.viz.scene import JointView, Layer, SampleScene, joint_anchor, joint_segment
 
 #: Camera of every panel (degrees): seen from the front (-x) and a little from the side.
 VIEW_ELEVATION_DEG = 22.0
 VIEW_AZIMUTH_DEG = -140.0
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _draw_joint(ax, joint: JointView, anchor: np.ndarray, style: str, colour, width: float):
@@ -84,7 +76,7 @@ def draw_scene(scene: SampleScene, *, dpi: int = 90, point_size: float = 2.0):
     if not scene.layers:
         raise CartbenchError(f"sample {scene.sample_id!r}: nothing to draw: the data file has "
                              "no labels and no --pred was given")
-    plt = _pyplot()
+    plt = pyplot()
     cols = len(scene.layers)
     fig = plt.figure(figsize=(3.6 * cols, 7.6), dpi=dpi)
     centre, half = _limits(scene)
@@ -129,14 +121,4 @@ def draw_scene(scene: SampleScene, *, dpi: int = 90, point_size: float = 2.0):
 
 def save_scene_figure(scene: SampleScene, out: str | os.PathLike, *, dpi: int = 90) -> Path:
     """Draw ``scene`` and write it as PNG to ``out``."""
-    plt = _pyplot()
-    path = Path(out)
-    fig = draw_scene(scene, dpi=dpi)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, format="png", dpi=dpi, metadata={"Software": None})
-    except OSError as exc:
-        raise CartbenchError(f"cannot write {path}: {exc}") from exc
-    finally:
-        plt.close(fig)
-    return path
+    return save_png(draw_scene(scene, dpi=dpi), out, dpi)

@@ -18,31 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from cartbench.errors import CartbenchError
+from cartbench.viz.png import pyplot, save_png
 
 #: Log columns that are bookkeeping, not plotted values.
 LOG_INDEX_COLUMNS = ("step", "epoch", "seconds")
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, out: str | os.PathLike, dpi: int) -> Path:
-    plt = _pyplot()
-    path = Path(out)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, format="png", dpi=dpi, metadata={"Software": None})
-    except OSError as exc:
-        raise CartbenchError(f"cannot write {path}: {exc}") from exc
-    finally:
-        plt.close(fig)
-    return path
 
 
 def read_run_log(run_dir: str | os.PathLike):
@@ -79,7 +58,7 @@ def _run_title(run_dir: Path) -> str:
 def plot_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None, *,
              log_y: bool = False, dpi: int = 90) -> Path:
     """Training curves of a run folder as a PNG (default ``RUN_DIR/curves.png``)."""
-    plt = _pyplot()
+    plt = pyplot()
     run = Path(run_dir)
     df = read_run_log(run)
     values = [c for c in df.columns if c not in LOG_INDEX_COLUMNS]
@@ -104,7 +83,7 @@ def plot_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None, *
     fig.suptitle(f"{_run_title(run)}: {len(df)} log rows to step {int(last['step'])}{epoch}"
                  f"{seconds}; values as the method logs them", fontsize=9)
     fig.tight_layout()
-    return _save(fig, out if out is not None else run / "curves.png", dpi)
+    return save_png(fig, out if out is not None else run / "curves.png", dpi)
 
 
 REPORT_KEYS = ("method", "by_state_node", "table1", "table2")
@@ -159,7 +138,7 @@ def plot_reports(paths: Sequence[str | os.PathLike], out: str | os.PathLike, *,
     """Error by target state node and by category of each report, as one PNG."""
     if not paths:
         raise CartbenchError("expected at least one report, got none")
-    plt = _pyplot()
+    plt = pyplot()
     ps = [Path(p) for p in paths]
     reports = [read_report(p) for p in ps]
     labels = _labels(ps, reports)
@@ -209,7 +188,7 @@ def plot_reports(paths: Sequence[str | os.PathLike], out: str | os.PathLike, *,
                  f"{data.get('file', '?')}, {data.get('track', '?')} track", fontsize=10,
                  x=0.01, ha="left")
     fig.tight_layout(rect=(0, 0, 1, 0.95))
-    return _save(fig, out, dpi)
+    return save_png(fig, out, dpi)
 
 
 def plot_figure7(reports: Mapping[str, dict], out: str | os.PathLike, *, dpi: int = 90) -> Path:
@@ -218,7 +197,7 @@ def plot_figure7(reports: Mapping[str, dict], out: str | os.PathLike, *, dpi: in
     commands within 2 deg (%). ``reports``: ``{method: cartbench evaluate --json report}``."""
     if not reports:
         raise CartbenchError("expected at least one report for Fig. 7, got none")
-    plt = _pyplot()
+    plt = pyplot()
     K = max(int(r["by_state_node"]["K"]) for r in reports.values())
     x = np.arange(K)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), dpi=dpi)
@@ -240,4 +219,4 @@ def plot_figure7(reports: Mapping[str, dict], out: str | os.PathLike, *, dpi: in
     fig.suptitle(f"Fig. 7: error by target state node (K = {K}); data {data.get('file', '?')}, "
                  f"{data.get('track', '?')} track", fontsize=10, x=0.01, ha="left")
     fig.tight_layout(rect=(0, 0, 1, 0.93))
-    return _save(fig, out, dpi)
+    return save_png(fig, out, dpi)

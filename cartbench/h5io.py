@@ -35,9 +35,52 @@ def open_readable(path: Path, what: str) -> h5py.File:
 
 
 def read_column(h5: h5py.File, key: str) -> np.ndarray:
-    """A whole dataset as an array (strings as an object array of ``str``)."""
+    """A whole dataset as an array; strings of any HDF5 string dtype (variable-length or
+    fixed-length bytes such as ``S64``) as an object array of ``str``, decoded as strict UTF-8
+    (``UnicodeDecodeError`` on invalid bytes)."""
     ds = h5[key]
-    return np.array(ds.asstr()[()], dtype=object) if ds.dtype.kind == "O" else ds[()]
+    if h5py.check_string_dtype(ds.dtype) is not None:
+        return np.array(ds.asstr(encoding="utf-8", errors="strict")[()], dtype=object)
+    return ds[()]
+
+
+def attr_text(value: object) -> str:
+    """An attribute read as text: bytes decoded as strict UTF-8; a ``str`` that h5py made from
+    invalid UTF-8 (surrogate escapes) refused. ``ValueError`` names what came."""
+    if isinstance(value, np.ndarray) and value.shape == ():
+        value = value[()]
+    if isinstance(value, (bytes, np.bytes_)):
+        try:
+            return bytes(value).decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"expected UTF-8 text, got invalid UTF-8 bytes ({exc.reason} at "
+                             f"byte {exc.start})") from exc
+    if isinstance(value, str):
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError as exc:
+            raise ValueError(f"expected UTF-8 text, got invalid UTF-8 bytes (at character "
+                             f"{exc.start})") from exc
+        return value
+    raise ValueError(f"expected text, got {type(value).__name__} {value!r}"[:200])
+
+
+def attr_int(value: object) -> int:
+    """An integer attribute (numpy or python integer, not bool); ``ValueError`` otherwise."""
+    if isinstance(value, np.ndarray) and value.shape == ():
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"expected an integer, got {type(value).__name__} {value!r}"[:200])
+    return int(value)
+
+
+def attr_bool(value: object) -> bool:
+    """A boolean attribute (numpy or python bool); ``ValueError`` otherwise."""
+    if isinstance(value, np.ndarray) and value.shape == ():
+        value = value[()]
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"expected a boolean, got {type(value).__name__} {value!r}"[:200])
+    return bool(value)
 
 
 class AtomicTableFile:

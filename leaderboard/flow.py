@@ -65,6 +65,7 @@ class BoardConfig:
 
 def _labels_info(path: Path):
     from cartbench.data import open_split
+    from cartbench.data.check import check_split
 
     if not path.is_file():
         raise CartbenchError("board labels: expected the private labels file, got no such file")
@@ -74,6 +75,7 @@ def _labels_info(path: Path):
                 f"board labels: expected a labels file (kind 'private' or 'full'), got kind "
                 f"{d.info.kind!r}"
             )
+        check_split(d)
         return d.info
 
 

@@ -21,10 +21,22 @@ from cartbench.data.sample import (
     Sample,
     SampleLabels,
 )
-from cartbench.data.schema import FILE_KINDS, FORMAT_NAME, FORMAT_VERSION, TABLES
+from cartbench.data.schema import (
+    FILE_KINDS,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    STR,
+    TABLES,
+    concrete_shape,
+    included,
+)
 from cartbench.errors import DataFormatError
-from cartbench.h5io import open_readable, read_column
+from cartbench.h5io import attr_bool, attr_int, attr_text, open_readable, read_column
 from cartbench.tracks import TRACKS, UNRECORDED_TRACK
+
+#: Largest K and N a file may declare (the paper's scale is K = 5, N = 8192).
+MAX_K = 64
+MAX_POINTS = 1 << 20
 
 REGENERATE_HINT = (
     "regenerate it with this cartbench version: `cartbench generate --preset <name> --out DIR` "
@@ -72,52 +84,137 @@ class SplitInfo:
         }
 
 
-def _str(v) -> str:
-    return v.decode("utf-8") if isinstance(v, bytes) else str(v)
+def _attr(p: Path, attrs, name: str, parse, default=None):
+    """Root attribute ``name`` parsed by ``parse`` (:func:`attr_text`, ``attr_int``,
+    ``attr_bool``); a missing one is ``default`` when given, else an error naming the field."""
+    if name not in attrs:
+        if default is not None:
+            return default
+        raise DataFormatError(f"{p}: attribute {name}: expected the root attribute, got none")
+    try:
+        return parse(attrs[name])
+    except (OSError, TypeError, ValueError) as exc:
+        raise DataFormatError(f"{p}: attribute {name}: {exc}") from exc
 
 
 def read_info(path: str | os.PathLike, h5: h5py.File) -> SplitInfo:
     attrs = h5.attrs
     p = Path(path)
-    if _str(attrs.get("format", "")) != FORMAT_NAME:
+    fmt = _attr(p, attrs, "format", attr_text, "<missing>")
+    if fmt != FORMAT_NAME:
         raise DataFormatError(
-            f"{p}: expected a {FORMAT_NAME} file (attribute format), got "
-            f"{_str(attrs.get('format', '<missing>'))!r}"
+            f"{p}: expected a {FORMAT_NAME} file (attribute format), got {fmt!r}"
         )
-    version = int(attrs.get("format_version", -1))
+    version = _attr(p, attrs, "format_version", attr_int)
     if version != FORMAT_VERSION:
         raise DataFormatError(
             f"{p}: expected format version {FORMAT_VERSION}, got {version}; {REGENERATE_HINT}"
         )
-    if not bool(attrs.get("complete", False)):
+    if not _attr(p, attrs, "complete", attr_bool, False):
         raise DataFormatError(f"{p}: the file is incomplete (half-written); {REGENERATE_HINT}")
-    kind = _str(attrs.get("kind", ""))
+    kind = _attr(p, attrs, "kind", attr_text)
     if kind not in FILE_KINDS:
         raise DataFormatError(f"{p}: expected kind in {FILE_KINDS}, got {kind!r}")
     track_recorded = "track" in attrs
-    track = _str(attrs["track"]) if track_recorded else UNRECORDED_TRACK
+    track = _attr(p, attrs, "track", attr_text, UNRECORDED_TRACK)
     if track not in TRACKS:
         raise DataFormatError(f"{p}: expected attribute track in {TRACKS}, got {track!r}")
     try:
-        config = json.loads(_str(attrs.get("generator_config", "{}")))
+        config = json.loads(_attr(p, attrs, "generator_config", attr_text, "{}"))
     except json.JSONDecodeError as exc:
         raise DataFormatError(f"{p}: generator_config is not valid JSON ({exc})") from exc
+    except RecursionError as exc:
+        raise DataFormatError(f"{p}: generator_config: expected JSON, got one nested too deep") \
+            from exc
+    if not isinstance(config, dict):
+        raise DataFormatError(f"{p}: generator_config: expected a JSON object, got "
+                              f"{type(config).__name__}")
+    K = _attr(p, attrs, "K", attr_int)
+    if not 2 <= K <= MAX_K:
+        raise DataFormatError(f"{p}: attribute K: expected 2..{MAX_K} state nodes, got {K}")
+    num_points = _attr(p, attrs, "num_points", attr_int)
+    if not 1 <= num_points <= MAX_POINTS:
+        raise DataFormatError(
+            f"{p}: attribute num_points: expected 1..{MAX_POINTS}, got {num_points}"
+        )
+    num_samples = _attr(p, attrs, "num_samples", attr_int)
+    if num_samples < 0:
+        raise DataFormatError(f"{p}: attribute num_samples: expected >= 0, got {num_samples}")
     return SplitInfo(
         path=p,
         format_version=version,
         kind=kind,
-        split=_str(attrs.get("split", "")),
-        K=int(attrs["K"]),
-        num_points=int(attrs["num_points"]),
-        has_after=bool(attrs["has_after"]),
+        split=_attr(p, attrs, "split", attr_text, ""),
+        K=K,
+        num_points=num_points,
+        has_after=_attr(p, attrs, "has_after", attr_bool),
         track=track,
         track_recorded=track_recorded,
-        num_samples=int(attrs["num_samples"]),
-        generator_id=_str(attrs.get("generator_id", "")),
+        num_samples=num_samples,
+        generator_id=_attr(p, attrs, "generator_id", attr_text, ""),
         generator_config=config,
-        fingerprint=_str(attrs["fingerprint"]),
-        cartbench_version=_str(attrs.get("cartbench_version", "")),
+        fingerprint=_attr(p, attrs, "fingerprint", attr_text),
+        cartbench_version=_attr(p, attrs, "cartbench_version", attr_text, ""),
     )
+
+
+def _check_datasets(p: Path, h5: h5py.File, info: SplitInfo) -> None:
+    """Every dataset the file's kind holds: present, stored in this file (no external or soft
+    link, no external or virtual storage), of the schema's dtype kind, shape and row count."""
+    for table, fields in TABLES.items():
+        rows = None
+        for f in fields:
+            if not included(f, info.kind, info.has_after):
+                continue
+            key = f"{table}/{f.name}"
+            link = h5[table].get(f.name, getlink=True)
+            if link is None:
+                raise DataFormatError(
+                    f"{p}: dataset {key}: expected it in a {info.kind} file, got none"
+                )
+            if not isinstance(link, h5py.HardLink):
+                raise DataFormatError(
+                    f"{p}: dataset {key}: expected a dataset stored in this file, got a "
+                    f"{type(link).__name__}"
+                )
+            ds = h5[table].get(f.name)
+            if not isinstance(ds, h5py.Dataset):
+                raise DataFormatError(
+                    f"{p}: dataset {key}: expected a dataset, got {type(ds).__name__}"
+                )
+            if ds.is_virtual or ds.external:
+                raise DataFormatError(
+                    f"{p}: dataset {key}: expected data stored in this file, got "
+                    "external/virtual storage"
+                )
+            is_str = h5py.check_string_dtype(ds.dtype) is not None
+            want_str = f.dtype is STR
+            want_kind = np.dtype(f.dtype).kind if not want_str else "S"
+            ok = is_str if want_str else (not is_str and ds.dtype.kind in
+                                          ("f" if want_kind == "f" else "iu"))
+            if not ok:
+                raise DataFormatError(
+                    f"{p}: dataset {key}: expected "
+                    f"{'strings' if want_str else np.dtype(f.dtype).name}, got dtype {ds.dtype}"
+                )
+            shape = concrete_shape(f, info.num_points)
+            if ds.ndim != 1 + len(shape) or tuple(ds.shape[1:]) != shape:
+                raise DataFormatError(
+                    f"{p}: dataset {key}: expected shape (rows, {', '.join(map(str, shape))}), "
+                    f"got {ds.shape}".replace("(rows, )", "(rows,)")
+                )
+            if table == "samples" and ds.shape[0] != info.num_samples:
+                raise DataFormatError(
+                    f"{p}: dataset {key}: expected {info.num_samples} rows (num_samples), "
+                    f"got {ds.shape[0]}"
+                )
+            if rows is None:
+                rows = ds.shape[0]
+            elif ds.shape[0] != rows:
+                raise DataFormatError(
+                    f"{p}: dataset {key}: expected {rows} rows like the rest of {table}/, "
+                    f"got {ds.shape[0]}"
+                )
 
 
 class SplitFile:
@@ -129,14 +226,16 @@ class SplitFile:
         try:
             self.info = read_info(self.path, self._h5)
             for table in TABLES:
-                if table not in self._h5:
-                    raise DataFormatError(f"{self.path}: missing group {table}/")
-            n = len(self._h5["samples/sample_id"])
-            if n != self.info.num_samples:
-                raise DataFormatError(
-                    f"{self.path}: expected {self.info.num_samples} samples, got {n} rows"
-                )
-        except (KeyError, OSError) as exc:
+                link = self._h5.get(table, getlink=True)
+                if not isinstance(link, h5py.HardLink) or not isinstance(
+                    self._h5.get(table), h5py.Group
+                ):
+                    raise DataFormatError(
+                        f"{self.path}: group {table}/: expected a group in this file, got "
+                        f"{'none' if link is None else type(link).__name__}"
+                    )
+            _check_datasets(self.path, self._h5, self.info)
+        except (KeyError, OSError, ValueError, TypeError) as exc:
             self._h5.close()
             raise DataFormatError(f"{self.path}: damaged file: {exc}") from exc
         except DataFormatError:
@@ -160,6 +259,11 @@ class SplitFile:
                 )
             try:
                 self._cache[key] = read_column(self._h5, key)
+            except UnicodeDecodeError as exc:
+                raise DataFormatError(
+                    f"{self.path}: dataset {key}: expected UTF-8 strings, got invalid bytes "
+                    f"({exc.reason})"
+                ) from exc
             except OSError as exc:
                 raise DataFormatError(
                     f"{self.path}: cannot read {key} (corrupted?): {exc}"

@@ -18,6 +18,7 @@ import pandas as pd
 
 from cartbench import __version__
 from cartbench.data import JOINT_TYPE_NAMES, open_split
+from cartbench.data.check import check_split
 from cartbench.errors import CartbenchError
 from cartbench.evaluation.loading import align, iter_batches, require_labels
 from cartbench.metrics.batch import BatchScores, dataset_ap, score_batch
@@ -56,6 +57,7 @@ def evaluate(
     """Score ``pred_path`` against ``data_path`` (a ``full`` or ``private`` file)."""
     with open_split(data_path) as data:
         require_labels(data)
+        check_split(data)
         samples_tab = data.table("samples")
         inputs = DataInputs(
             data.sample_ids,

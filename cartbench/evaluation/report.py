@@ -15,8 +15,11 @@ DASH = "-"
 
 
 def _fmt(v, unit: str) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+    """``-`` only for a cell without rows; a non-finite mean prints as itself (nan, inf)."""
+    if v is None:
         return DASH
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
     if unit == "D":
         return f"{v:.3f}"
     return f"{v:.2f}" if unit in ("deg", "D2") else f"{v:.1f}"

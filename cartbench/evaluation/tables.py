@@ -44,6 +44,7 @@ TABLE1_PAPER_ROWS = ("axis_direction_deg", "axis_position_D", "motion")
 
 
 def _mean(v) -> float | None:
+    """Mean over every row (a NaN is kept, never skipped); None for no rows (printed "-")."""
     v = np.asarray(v, np.float64)
     return float(v.mean()) if len(v) else None
 
@@ -108,11 +109,11 @@ def table2(result: EvaluationResult) -> dict:
             continue
         g = smp[mask]
         ap = result.dataset_ap(mask)
-        rows["mAP_pct"][c] = 100.0 * float(g["shape_ap"].mean())
+        rows["mAP_pct"][c] = 100.0 * _mean(g["shape_ap"])
         rows["AP50_pct"][c] = 100.0 * ap["AP50"] if np.isfinite(ap["AP50"]) else None
         rows["AP50_95_pct"][c] = 100.0 * ap["AP50:95"] if np.isfinite(ap["AP50:95"]) else None
-        rows["matched_iou_pct"][c] = 100.0 * float(g["matched_iou"].mean())
-        rows["displacement_D"][c] = float(g["displacement_D"].mean())
+        rows["matched_iou_pct"][c] = 100.0 * _mean(g["matched_iou"])
+        rows["displacement_D"][c] = _mean(g["displacement_D"])
     for r in rows.values():
         r["avg"] = _avg(r, cols)
     return {"columns": cols, "rows": rows}
@@ -126,7 +127,7 @@ def table3(result: EvaluationResult) -> dict:
         g = smp[smp["category"] == c]
         r = cmd[(cmd["category"] == c) & (cmd["joint_type"] == "revolute")]
         out[c] = {
-            "mAP_pct": 100.0 * float(g["shape_ap"].mean()) if len(g) else None,
+            "mAP_pct": 100.0 * _mean(g["shape_ap"]) if len(g) else None,
             "axis_direction_deg": _mean(r["axis_deg"]),
             "axis_position_D": _mean(r["position_D"]),
             "motion_deg": _mean(r["motion_error"]),

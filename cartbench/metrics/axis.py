@@ -20,13 +20,27 @@ def unit_vectors(v: np.ndarray, min_norm: float = MIN_AXIS_NORM) -> tuple[np.nda
     """Normalise rows of ``v`` (..., 3) in float64.
 
     Returns ``(unit, ok)``: ``ok`` is False where the row is non-finite or its norm is at most
-    ``min_norm``; those rows of ``unit`` are NaN, so they can never pass as a valid axis.
+    ``min_norm``; those rows of ``unit`` are NaN, so they can never pass as a valid axis. A
+    finite row whose norm overflows float64 is normalised through its largest component.
     """
     v = np.asarray(v, dtype=np.float64)
-    norm = np.linalg.norm(v, axis=-1)
-    ok = np.isfinite(norm) & (norm > min_norm)
+    finite = np.isfinite(v).all(axis=-1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        norm = np.linalg.norm(v, axis=-1)
+    # A finite vector whose norm overflows (components near 1e308) is a direction all the same:
+    # normalise it through its largest component first.
+    big = finite & ~np.isfinite(norm)
+    if big.any():
+        scale = np.abs(v[big]).max(axis=-1)
+        scaled = v[big] / scale[..., None]
+        norm = norm.copy()
+        norm[big] = 1.0
+        v = v.copy()
+        v[big] = scaled / np.linalg.norm(scaled, axis=-1)[..., None]
+    ok = finite & (norm > min_norm)
     safe = np.where(ok, norm, 1.0)
-    unit = v / safe[..., None]
+    with np.errstate(invalid="ignore"):
+        unit = v / safe[..., None]
     unit[~ok] = np.nan
     return unit, ok
 

@@ -22,6 +22,7 @@ from cartbench.metrics.penalties import (
     PENALTY_PIVOT_LINE_D,
     PENALTY_POSITION_D,
     penalty_motion_error,
+    usable,
 )
 
 REVOLUTE, PRISMATIC = 0, 1
@@ -97,25 +98,27 @@ def score_commands(truth: TruthBatch, pred: PredictionBatch) -> dict[str, np.nda
 
     p_u = np.asarray(pred.cmd_pivot, np.float64)
     p_g = np.asarray(truth.cmd_pivot, np.float64)
-    pivot_ok = axis_ok & np.isfinite(p_u).all(axis=1)
+    # Pivots and motions beyond MAX_PREDICTION_MAGNITUDE count as not given (penalised), and
+    # any error that still comes out non-finite takes the penalty too: nothing overflows into a
+    # mean or reads as "no samples".
+    pivot_ok = axis_ok & usable(p_u).all(axis=1)
     p_u_safe = np.where(pivot_ok[:, None], p_u, 0.0)
     p_g_safe = np.where(revolute[:, None], p_g, 0.0)
     pos = axm.axis_position_error(p_u_safe, u_safe, p_g_safe, g)
     pline = axm.pivot_to_line_distance(p_g_safe, g, p_u_safe, u_safe)
+    pivot_ok &= ~revolute | (np.isfinite(pos) & np.isfinite(pline))
     # NaN here means "not applicable" (prismatic), never a dropped failure.
     position = np.where(revolute, np.where(pivot_ok, pos, PENALTY_POSITION_D), np.nan)
     pivot_line = np.where(revolute, np.where(pivot_ok, pline, PENALTY_PIVOT_LINE_D), np.nan)
 
     phi_gt = np.asarray(truth.cmd_motion, np.float64)
     phi = np.asarray(pred.cmd_motion, np.float64)
-    motion_ok = axis_ok & np.isfinite(phi)
+    motion_ok = axis_ok & usable(phi)
     phi_safe = np.where(motion_ok, phi, 0.0)
     sgn = mo.sign_alignment(u_safe, g)
-    motion = np.where(
-        motion_ok,
-        mo.motion_error(phi_gt, phi_safe, sgn, revolute),
-        penalty_motion_error(phi_gt, revolute),
-    )
+    raw_motion = mo.motion_error(phi_gt, phi_safe, sgn, revolute)
+    motion_ok &= np.isfinite(raw_motion)
+    motion = np.where(motion_ok, raw_motion, penalty_motion_error(phi_gt, revolute))
     geo = mo.geodesic_rotation_error_deg(u_safe, phi_safe, g, phi_gt)
     geodesic = np.where(revolute, geo, np.nan)
 
@@ -137,7 +140,8 @@ def score_commands(truth: TruthBatch, pred: PredictionBatch) -> dict[str, np.nda
         "mao_success": ma & pos_s,
         "penalised_type": ~type_ok,
         "penalised_axis": ~axis_ok,
-        "penalised_pivot": revolute & ~pivot_ok,
+        # A revolute prediction without a usable pivot moves nothing, whatever the truth is.
+        "penalised_pivot": (revolute | (type_ok & (ptype == REVOLUTE))) & ~pivot_ok,
         "penalised_motion": ~motion_ok,
         "sign": sgn,
     }
@@ -153,12 +157,12 @@ def _pred_transforms(
     pivot = np.asarray(pred.cmd_pivot, np.float64)
     phi = np.asarray(pred.cmd_motion, np.float64)
     _, u_ok = axm.unit_vectors(axis)
-    usable = answered & np.isin(ptype, (REVOLUTE, PRISMATIC)) & u_ok & np.isfinite(phi)
-    usable &= ~rev | np.isfinite(pivot).all(axis=1)
-    safe_axis = np.where(usable[:, None], axis, np.array([0.0, 0.0, 1.0]))
-    safe_pivot = np.where(usable[:, None] & rev[:, None], pivot, 0.0)
-    R, t = mm.rigid_transforms(rev, safe_axis, safe_pivot, np.where(usable, phi, 0.0))
-    return R, t, usable
+    ok = answered & np.isin(ptype, (REVOLUTE, PRISMATIC)) & u_ok & usable(phi)
+    ok &= ~rev | usable(pivot).all(axis=1)
+    u, _ = axm.unit_vectors(np.where(ok[:, None], axis, np.array([0.0, 0.0, 1.0])))
+    safe_pivot = np.where(ok[:, None] & rev[:, None], pivot, 0.0)
+    R, t = mm.rigid_transforms(rev, u, safe_pivot, np.where(ok, phi, 0.0))
+    return R, t, ok
 
 
 def _point_commands(
@@ -185,9 +189,10 @@ def score_batch(truth: TruthBatch, pred: PredictionBatch, chunk: int = 1024) -> 
         np.nan_to_num(np.asarray(truth.cmd_pivot, np.float64)),
         truth.cmd_motion,
     )
-    R_pr, t_pr, usable = _pred_transforms(pred, cmd["answered"])
+    R_pr, t_pr, moves = _pred_transforms(pred, cmd["answered"])
     answered = np.asarray(pred.answered, bool)
     out = {k: np.zeros(S) for k in ("shape_ap", "matched_iou", "displacement_D")}
+    cloud_penalised = np.zeros(S, bool)
     n_gt = np.zeros(S, np.int64)
     n_pred = np.zeros(S, np.int64)
     inst = {"sample_row": [], "part_id": [], "confidence": [], "tp": []}
@@ -221,7 +226,7 @@ def score_batch(truth: TruthBatch, pred: PredictionBatch, chunk: int = 1024) -> 
         local = cs[ca:cb] - a
         pidx = np.asarray(truth.cmd_point_index[ca:cb], np.int64)
         pslot = c.pred_index[local, pidx]
-        p_ok = usable[ca:cb] & (c.pred_ids[local, pslot] > 0)
+        p_ok = moves[ca:cb] & (c.pred_ids[local, pslot] > 0)
         pc = _point_commands(c.pred_index, c.pred_ids, local, pslot, p_ok)
         gmatch = c.gt_ids[local] == np.asarray(truth.cmd_part_id[ca:cb])[:, None]
         gslot = gmatch.argmax(axis=1)
@@ -234,6 +239,9 @@ def score_batch(truth: TruthBatch, pred: PredictionBatch, chunk: int = 1024) -> 
         gslot_pt = np.where(gc >= 0, slot[np.maximum(gc, 0)] if len(slot) else ident, ident)
         pts = truth.points[a:b]
         disp = mm.displacement_error(pts, pslot_pt, Rp_s, tp_s, gslot_pt, Rg_s, tg_s)
+        still = np.full_like(pslot_pt, ident)
+        nothing_moved = mm.displacement_error(pts, still, Rp_s, tp_s, gslot_pt, Rg_s, tg_s)
+        disp = np.where(np.isfinite(disp), disp, nothing_moved)
         if pred.manipulated is not None and pred.has_manipulated is not None:
             given = np.asarray(pred.has_manipulated[a:b], bool) & answered[a:b]
             if given.any():
@@ -241,12 +249,15 @@ def score_batch(truth: TruthBatch, pred: PredictionBatch, chunk: int = 1024) -> 
                     pts[given], np.where(gc[given] >= 0, gc[given] + ca, -1), R_gt, t_gt
                 )
                 cloud = np.asarray(pred.manipulated[a:b][given], np.float64)
-                err = mm.cloud_displacement_error(np.nan_to_num(cloud, nan=np.inf), true_cloud)
-                # A non-finite given cloud falls back to "nothing moved" (a penalty).
+                cloud_ok = usable(cloud).all(axis=(1, 2))
+                err = mm.cloud_displacement_error(np.where(cloud_ok[:, None, None], cloud, 0.0),
+                                                  true_cloud)
+                # A non-finite or out-of-range given cloud scores "nothing moved" (a penalty).
                 fallback = mm.cloud_displacement_error(
                     np.asarray(pts[given], np.float64), true_cloud
                 )
-                disp[given] = np.where(np.isfinite(err), err, fallback)
+                disp[given] = np.where(cloud_ok, err, fallback)
+                cloud_penalised[np.flatnonzero(given) + a] = ~cloud_ok
         out["displacement_D"][a:b] = disp
     penalised_cmd = (
         cmd["penalised_type"]
@@ -254,7 +265,11 @@ def score_batch(truth: TruthBatch, pred: PredictionBatch, chunk: int = 1024) -> 
         | cmd["penalised_pivot"]
         | cmd["penalised_motion"]
     )
-    penalised = ~answered | (np.bincount(cs, weights=penalised_cmd, minlength=S) > 0)
+    penalised = (
+        ~answered
+        | cloud_penalised
+        | (np.bincount(cs, weights=penalised_cmd, minlength=S) > 0)
+    )
     sample = {
         **out,
         "answered": answered,

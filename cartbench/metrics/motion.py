@@ -12,10 +12,18 @@ import numpy as np
 from cartbench.metrics.axis import unit_vectors
 
 
+#: ``|u.g|`` (unit directions) under which two axes count as perpendicular for the sign
+#: alignment: rounding noise in the dot product of perpendicular axes must not flip the sign.
+PERPENDICULAR_TOL = 1e-9
+
+
 def sign_alignment(u: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """``+1`` where ``u.g >= 0``, else ``-1`` (rows of (..., 3) arrays)."""
-    d = np.einsum("...i,...i->...", np.asarray(u, np.float64), np.asarray(g, np.float64))
-    return np.where(d >= 0, 1.0, -1.0)
+    """``-1`` where ``u.g < -PERPENDICULAR_TOL`` (directions normalised first), else ``+1``, so an
+    axis perpendicular to the truth always takes ``+1`` (rows of (..., 3) arrays)."""
+    un, _ = unit_vectors(u)
+    gn, _ = unit_vectors(g)
+    d = np.einsum("...i,...i->...", un, gn)
+    return np.where(d < -PERPENDICULAR_TOL, -1.0, 1.0)
 
 
 def motion_error(

@@ -141,8 +141,9 @@ def matched_mean_iou(c: Confusion, iou: np.ndarray) -> np.ndarray:
     """Mean IoU over true movable parts after Hungarian matching to predicted movable parts.
 
     Each true movable part takes the IoU of the predicted part assigned to it (0 when none is);
-    the assignment maximises the summed IoU (``scipy.optimize.linear_sum_assignment``). NaN for a
-    shape without a true movable part (the benchmark has none).
+    the assignment maximises the summed IoU (``scipy.optimize.linear_sum_assignment``). A shape
+    without a true movable part (a data file the checks accept has none) scores 1 when nothing
+    is predicted movable either and 0 otherwise, so no mean ever meets a NaN.
     """
     pm, gm = c.pred_movable, c.gt_movable
     m = np.where(pm[:, :, None] & gm[:, None, :], iou, 0.0)
@@ -156,7 +157,8 @@ def matched_mean_iou(c: Confusion, iou: np.ndarray) -> np.ndarray:
         sub = m[s][pm[s]][:, gm[s]]
         r, k = linear_sum_assignment(sub, maximize=True)
         total[s] = sub[r, k].sum()
-    return np.divide(total, n_g, out=np.full(len(n_g), np.nan), where=n_g > 0)
+    empty = np.where(n_p > 0, 0.0, 1.0)
+    return np.divide(total, n_g, out=empty, where=n_g > 0)
 
 
 def confidence_matrix(

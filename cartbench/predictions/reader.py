@@ -15,8 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from cartbench.errors import DataFormatError
-from cartbench.h5io import open_readable, read_column
-from cartbench.predictions.schema import FORMAT_NAME, FORMAT_VERSION, JOINT_TYPE_NAMES
+from cartbench.h5io import attr_bool, attr_int, attr_text, open_readable, read_column
+from cartbench.predictions.schema import (
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    JOINT_TYPE_NAMES,
+    MAX_SETTINGS_BYTES,
+)
 from cartbench.predictions.writer import CommandPrediction
 from cartbench.tracks import UNRECORDED_TRACK
 
@@ -49,10 +54,6 @@ class SamplePrediction:
     manipulated_points: np.ndarray | None
 
 
-def _s(v) -> str:
-    return v.decode("utf-8") if isinstance(v, bytes) else str(v)
-
-
 class PredictionFile:
     """An open prediction file; a context manager."""
 
@@ -60,32 +61,49 @@ class PredictionFile:
         self.path = Path(path)
         self._h5 = open_readable(self.path, "prediction file")
         try:
-            a = self._h5.attrs
-            if _s(a.get("format", "")) != FORMAT_NAME:
+            fmt = self._text("format", "")
+            if fmt != FORMAT_NAME:
                 raise DataFormatError(
-                    f"{self.path}: expected a {FORMAT_NAME} file, "
-                    f"got format {_s(a.get('format', ''))!r}"
+                    f"{self.path}: expected a {FORMAT_NAME} file, got format {fmt!r}"
                 )
-            version = int(a.get("format_version", -1))
+            version = self._int("format_version")
             if version != FORMAT_VERSION:
                 raise DataFormatError(
                     f"{self.path}: expected format version {FORMAT_VERSION}, got {version}"
                 )
-            if not bool(a.get("complete", False)):
+            if not self._attr("complete", attr_bool, False):
                 raise DataFormatError(f"{self.path}: the file is incomplete (half-written)")
+            settings = self._text("settings")
+            if len(settings) > MAX_SETTINGS_BYTES:
+                raise DataFormatError(
+                    f"{self.path}: attribute settings: expected at most {MAX_SETTINGS_BYTES} "
+                    f"bytes of JSON, got {len(settings)}"
+                )
+            try:
+                settings_obj = json.loads(settings)
+            except (json.JSONDecodeError, RecursionError) as exc:
+                raise DataFormatError(
+                    f"{self.path}: attribute settings: expected a JSON object, got invalid or "
+                    f"too deeply nested JSON ({exc})"
+                ) from exc
+            if not isinstance(settings_obj, dict):
+                raise DataFormatError(
+                    f"{self.path}: attribute settings: expected a JSON object, got "
+                    f"{type(settings_obj).__name__}"
+                )
             self.info = PredictionInfo(
                 path=self.path,
                 format_version=version,
-                method=_s(a["method"]),
-                settings=json.loads(_s(a["settings"])),
-                data_fingerprint=_s(a["data_fingerprint"]),
-                data_split=_s(a.get("data_split", "")),
-                data_track=_s(a.get("data_track", UNRECORDED_TRACK)),
-                num_points=int(a["num_points"]),
-                num_samples=int(a["num_samples"]),
-                cartbench_version=_s(a.get("cartbench_version", "")),
+                method=self._text("method"),
+                settings=settings_obj,
+                data_fingerprint=self._text("data_fingerprint"),
+                data_split=self._text("data_split", ""),
+                data_track=self._text("data_track", UNRECORDED_TRACK),
+                num_points=self._int("num_points"),
+                num_samples=self._int("num_samples"),
+                cartbench_version=self._text("cartbench_version", ""),
             )
-        except (KeyError, OSError, ValueError) as exc:
+        except (KeyError, OSError) as exc:
             self._h5.close()
             raise DataFormatError(f"{self.path}: damaged prediction file: {exc}") from exc
         except DataFormatError:
@@ -93,11 +111,28 @@ class PredictionFile:
             raise
         self._cache: dict[str, np.ndarray] = {}
 
+    def _attr(self, name: str, parse, default):
+        a = self._h5.attrs
+        if name not in a:
+            if default is not None:
+                return default
+            raise DataFormatError(f"{self.path}: attribute {name}: expected it, got none")
+        try:
+            return parse(a[name])
+        except (OSError, TypeError, ValueError) as exc:
+            raise DataFormatError(f"{self.path}: attribute {name}: {exc}") from exc
+
+    def _text(self, name: str, default: str | None = None) -> str:
+        return self._attr(name, attr_text, default)
+
+    def _int(self, name: str) -> int:
+        return self._attr(name, attr_int, None)
+
     def _column(self, key: str) -> np.ndarray:
         if key not in self._cache:
             try:
                 self._cache[key] = read_column(self._h5, key)
-            except (KeyError, OSError) as exc:
+            except (KeyError, OSError, ValueError) as exc:
                 raise DataFormatError(f"{self.path}: cannot read {key}: {exc}") from exc
         return self._cache[key]
 

@@ -24,6 +24,9 @@ import h5py
 import numpy as np
 
 from cartbench.errors import CartbenchError
+from cartbench.h5io import attr_text
+from cartbench.metrics.axis import unit_vectors
+from cartbench.metrics.penalties import MAX_PREDICTION_MAGNITUDE
 from cartbench.predictions.schema import (
     FORMAT_NAME,
     FORMAT_VERSION,
@@ -127,16 +130,19 @@ class DataInputs:
     @classmethod
     def from_file(cls, path: str | os.PathLike) -> DataInputs:
         from cartbench.data import open_split
+        from cartbench.data.check import check_split
 
         with open_split(path) as d:
+            check_split(d)
             counts = np.asarray(d.table("samples")["command_count"], np.int64)
             return cls(d.sample_ids, counts, d.info.num_points, d.info.fingerprint, d.info.track,
                        Path(path))
 
 
 def _attr(v):
-    if isinstance(v, bytes):
-        return v.decode("utf-8", errors="replace")
+    """An attribute as a python value; text decoded as strict UTF-8 (``ValueError`` if not)."""
+    if isinstance(v, (bytes, str, np.bytes_)):
+        return attr_text(v)
     if isinstance(v, np.generic):
         return v.item()
     return v
@@ -196,6 +202,8 @@ def _check_attrs(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> bool
                     rep.add("error", "settings", "expected a JSON object, got another JSON value")
             except json.JSONDecodeError as exc:
                 rep.add("error", "settings", f"expected JSON, got invalid JSON ({exc.msg})")
+            except RecursionError:
+                rep.add("error", "settings", "expected JSON, got JSON nested too deep to read")
     _check_track(h5, rep, data)
     if "data_fingerprint" in attrs and attrs["data_fingerprint"] != data.fingerprint:
         rep.add(
@@ -331,10 +339,16 @@ def _datasets(
     return None if fatal else out
 
 
+def _usable(v: np.ndarray) -> np.ndarray:
+    """Elementwise: finite and at most :data:`MAX_PREDICTION_MAGNITUDE` in magnitude."""
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(v) & (np.abs(v) <= MAX_PREDICTION_MAGNITUDE)
+
+
 def _read(ds: h5py.Dataset, rep: ValidationReport, sel=()):
     try:
         if h5py.check_string_dtype(ds.dtype) is not None:
-            return np.array(ds.asstr()[sel], dtype=object)
+            return np.array(ds.asstr(encoding="utf-8")[sel], dtype=object)
         return ds[sel]
     except (OSError, ValueError, TypeError, UnicodeDecodeError) as exc:
         rep.add(
@@ -518,6 +532,7 @@ def _validate_commands(
         "bad joint types",
     )
     axis = cols["axis"].astype(np.float64)
+    _, axis_ok = unit_vectors(axis)
     with np.errstate(invalid="ignore", over="ignore"):
         norm = np.linalg.norm(axis, axis=1)
     nonfinite = ~np.isfinite(axis).all(axis=1)
@@ -533,7 +548,7 @@ def _validate_commands(
         ],
         "non-finite axes",
     )
-    tiny = good & ~nonfinite & ~(norm > MIN_AXIS_NORM)
+    tiny = good & ~nonfinite & ~axis_ok
     rep.add_many(
         "warning",
         "commands/axis",
@@ -548,14 +563,15 @@ def _validate_commands(
         "zero axes",
     )
     pivot = cols["pivot"].astype(np.float64)
-    bad_pivot = good & (jt == 0) & ~np.isfinite(pivot).all(axis=1)
+    bad_pivot = good & (jt == 0) & ~_usable(pivot).all(axis=1)
     rep.add_many(
         "warning",
         "commands/pivot",
         [
             (
                 ids[srow[r]],
-                f"expected a finite pivot for a revolute prediction in command {kidx[r]}, "
+                f"expected a finite pivot for a revolute prediction (|x| <= "
+                f"{MAX_PREDICTION_MAGNITUDE:g} D) in command {kidx[r]}, "
                 f"got {pivot[r].tolist()} (penalised)",
             )
             for r in np.flatnonzero(bad_pivot)
@@ -569,9 +585,10 @@ def _validate_commands(
         [
             (
                 ids[srow[r]],
-                f"expected a finite motion in command {kidx[r]}, got {motion[r]} (penalised)",
+                f"expected a finite motion in command {kidx[r]} (|phi| <= "
+                f"{MAX_PREDICTION_MAGNITUDE:g} rad or D), got {motion[r]} (penalised)",
             )
-            for r in np.flatnonzero(good & ~np.isfinite(motion))
+            for r in np.flatnonzero(good & ~_usable(motion))
         ],
         "non-finite motions",
     )
@@ -663,12 +680,14 @@ def _validate_manipulated(ds, rep: ValidationReport, ids: list[str], N: int) -> 
         block = _read(ds["manipulated/points"], rep, np.s_[a : a + BLOCK_ROWS])
         if block is None:
             return
-        for r in np.flatnonzero(~np.isfinite(block).all(axis=(1, 2))):
+        for r in np.flatnonzero(~_usable(block.astype(np.float64)).all(axis=(1, 2))):
             if not bad[a + r]:
                 nonfinite.append(
                     (
                         ids[srow[a + r]],
-                        "expected a finite manipulated cloud, got NaN/inf (penalised)",
+                        f"expected a finite manipulated cloud (|x| <= "
+                        f"{MAX_PREDICTION_MAGNITUDE:g} D), got NaN/inf or larger values "
+                        "(penalised)",
                     )
                 )
     rep.add_many("warning", "manipulated/points", nonfinite, "non-finite clouds")

@@ -11,7 +11,6 @@ import numpy as np
 
 from cartbench.metrics.axis import unit_vectors
 
-
 #: ``|u.g|`` (unit directions) under which two axes count as perpendicular for the sign
 #: alignment: rounding noise in the dot product of perpendicular axes must not flip the sign.
 PERPENDICULAR_TOL = 1e-9

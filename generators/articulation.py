@@ -357,7 +357,7 @@ class ArticulatedObject:
         """
         lo, hi = self.bounds()
         diag = float(np.linalg.norm(hi - lo))
-        if not diag > 1e-12:
+        if not (math.isfinite(diag) and diag > 1e-12):
             raise ObjectModelError(f"object {self.object_id!r}: degenerate bounding box")
         centre = (lo + hi) / 2.0
         s = 1.0 / diag

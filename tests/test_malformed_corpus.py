@@ -123,10 +123,6 @@ def _data_field_cases():
     return cases
 
 
-def _rows(fn):
-    return fn
-
-
 DATA_CONTENT_CASES = [
     ("format_version-abc", _attr("format_version", "abc"), "format_version"),
     ("format_version-float", _attr("format_version", 1.5), "format_version"),
@@ -338,10 +334,6 @@ def test_corpus_size():
 
 
 # ---- accepted and scored: finite numbers, documented penalties --------------------------
-def _revolute_rows(f):
-    return f["commands/joint_type"][()] == 0
-
-
 def _set_rows(key, value, where=None):
     def edit(f):
         v = f[key][()].astype(np.float64)

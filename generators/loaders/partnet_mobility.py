@@ -31,7 +31,12 @@ import numpy as np
 
 from cartbench.errors import CartbenchError, DataFormatError
 from generators.articulation import ArticulatedObject, Joint
-from generators.loaders.common import CARTBENCH_CATEGORIES, emit_warnings, read_json
+from generators.loaders.common import (
+    CARTBENCH_CATEGORIES,
+    emit_warnings,
+    read_json,
+    require_part_geometry,
+)
 from generators.loaders.index import IndexEntry, LoadIndex, find_object_folders
 from generators.loaders.urdf import parse_urdf
 
@@ -266,6 +271,8 @@ def _build(folder: Path | str, load_meshes: bool) -> ArticulatedObject:
     obj = parse_urdf(folder / URDF_FILE, object_id=folder.name, source=SOURCE,
                      load_meshes=load_meshes)
     obj, helpers = _mark_screws(obj)
+    if load_meshes:
+        require_part_geometry(obj, f"object {folder.name!r} file {folder / URDF_FILE}")
     warnings_: list[str] = []
     annotation_path = folder / ANNOTATION_FILE
     if annotation_path.is_file():

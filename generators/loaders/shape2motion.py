@@ -53,7 +53,9 @@ from generators.loaders.common import (
     CARTBENCH_CATEGORIES,
     emit_warnings,
     load_mesh_file,
+    path_inside,
     read_json,
+    require_part_geometry,
     shapenet_to_object_rotation,
 )
 from generators.loaders.index import IndexEntry, LoadIndex, find_object_folders
@@ -202,7 +204,9 @@ def _build(instance_folder: Path, category: str | None) -> ArticulatedObject:
     for node, parent in nodes:
         name, kind = node["dof_name"], MOTION_TYPES[node["motion_type"]]
         mesh_name = STATIC_MESH if parent is None else f"{name}.obj"
-        mesh = load_mesh_file(folder / MESH_FOLDER / mesh_name, where)
+        if not isinstance(name, str):
+            raise DataFormatError(f"{where}: expected a string dof_name, got {name!r}")
+        mesh = load_mesh_file(path_inside(folder / MESH_FOLDER, mesh_name, where), where)
         centre = np.zeros(3) if parent is None else _vector(node, "center", where)
         rest_verts[name] = np.asarray(mesh.vertices, dtype=np.float64)
         mesh.vertices = mesh.vertices - centre  # link frame: at the centre, mesh axes
@@ -235,8 +239,11 @@ def _build(instance_folder: Path, category: str | None) -> ArticulatedObject:
             open_rules[name] = "screw: not commandable"
             continue
         verts = rest_verts[name]
-        if len(verts) == 0:
-            raise DataFormatError(f"{where}: part {name!r} has an empty mesh")
+        if not links[name].has_geometry:
+            raise DataFormatError(
+                f"{where}: expected geometry for the moving part {name!r} in "
+                f"{folder / MESH_FOLDER / (name + '.obj')}, got an empty or unreadable mesh"
+            )
         ref = _reference_vertices(name, parent_of, rest_verts)
         if kind == "revolute":
             inward = category in REVOLUTE_OPENS_INWARD
@@ -277,6 +284,7 @@ def _build(instance_folder: Path, category: str | None) -> ArticulatedObject:
         )
     except ObjectModelError as exc:
         raise ObjectModelError(f"{motion_path}: {exc}") from exc
+    require_part_geometry(obj, where)
     return obj
 
 

@@ -31,7 +31,13 @@ from generators.articulation import (
     make_transform,
     rpy_to_matrix,
 )
-from generators.loaders.common import concatenate, load_mesh_file
+from generators.loaders.common import (
+    MAX_URDF_BYTES,
+    check_file_size,
+    concatenate,
+    load_mesh_file,
+    path_inside,
+)
 
 SUPPORTED_JOINTS: tuple[str, ...] = ("fixed", "revolute", "prismatic", "continuous")
 #: Valid URDF joint types this reader refuses, with the reason given to the user.
@@ -88,8 +94,7 @@ def _visual_mesh(visual: ET.Element, base_dir: Path, where: str) -> trimesh.Trim
                 f"{where}: mesh {filename!r} uses a ROS package:// path; expected a path "
                 "relative to the URDF's folder"
             )
-        path = Path(filename)
-        mesh = load_mesh_file(path if path.is_absolute() else base_dir / path, where)
+        mesh = load_mesh_file(path_inside(base_dir, filename, where), where)
         scale = _floats(shape.get("scale"), 3, (1.0, 1.0, 1.0), f"{where} <mesh scale>")
         if not np.allclose(scale, 1.0):
             mesh.vertices = mesh.vertices * scale
@@ -136,8 +141,7 @@ def _check_mesh_exists(visual: ET.Element, base_dir: Path, where: str) -> None:
     mesh = visual.find("geometry/mesh")
     if mesh is None or not mesh.get("filename"):
         return
-    path = Path(mesh.get("filename"))
-    path = path if path.is_absolute() else base_dir / path
+    path = path_inside(base_dir, mesh.get("filename"), where)
     if not path.is_file():
         raise DataFormatError(f"{where}: mesh file {path} does not exist")
 
@@ -220,6 +224,7 @@ def parse_urdf(
     where = f"object {object_id!r} file {path}"
     if not path.is_file():
         raise DataFormatError(f"{where}: expected a URDF file, but it does not exist")
+    check_file_size(path, MAX_URDF_BYTES, "URDF")
     try:
         tree = ET.parse(path)
     except ET.ParseError as exc:

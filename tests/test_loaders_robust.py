@@ -19,8 +19,12 @@ from test_loaders_fixtures import (
 )
 
 from cartbench.errors import DataFormatError
-from generators.loaders import index_partnet_mobility, load_partnet_mobility, load_shape2motion
-from generators.loaders import common
+from generators.loaders import (
+    common,
+    index_partnet_mobility,
+    load_partnet_mobility,
+    load_shape2motion,
+)
 
 
 def _load_pm(folder):

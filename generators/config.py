@@ -33,8 +33,10 @@ from generators.render.camera import CameraSettings
 
 #: Version history: 1, first; 2, points (and after-points) are stored in a seeded random order,
 #: not the renderer's pixel order, and public files withhold the yaw; 3, the ``track`` setting
-#: replaces ``yaw_range_deg`` and the presets default to the canonical track (yaw 0).
-GENERATOR_ID = "cartbench-gen/3"
+#: replaces ``yaw_range_deg`` and the presets default to the canonical track (yaw 0); 4, joint
+#: states are redrawn while parts pass through each other (generators/collision.py) and each
+#: object's front is found from its geometry (generators/front.py).
+GENERATOR_ID = "cartbench-gen/4"
 SOURCES = ("builtin", "partnet-mobility", "shape2motion")
 SPLITS = ("train", "val", "test")
 
@@ -71,6 +73,13 @@ class GeneratorConfig:
     split_categories: dict = field(default_factory=dict)
     #: Split categories whose every instance goes to test (unseen categories).
     all_instances_to: dict = field(default_factory=dict)
+    #: Source category -> cartbench category, for objects of categories outside the nine
+    #: (PartNet-Mobility ``model_cat`` lower-cased, e.g. ``box``, ``dishwasher``; Shape2Motion
+    #: folder names). Keys are compared lower-cased.
+    category_map: dict = field(default_factory=dict)
+    #: The split that gets every instance of a category with fewer than 3 objects (a partial
+    #: download): ``test`` by default; such a category has no samples in the other splits.
+    few_instances_split: str = "test"
     samples_per_shard: int = 100
     library_per_category: int = 30
     library_seed: int = 0
@@ -100,6 +109,14 @@ class GeneratorConfig:
             raise CartbenchError(f"unknown renderer {self.renderer!r}; expected one of {RENDERERS}")
         if set(self.samples) != set(SPLITS) or any(int(v) < 0 for v in self.samples.values()):
             raise CartbenchError(f"expected samples for {SPLITS} >= 0, got {self.samples}")
+        for src, dst in self.category_map.items():
+            if not isinstance(src, str) or not src.strip():
+                raise CartbenchError(f"category_map: expected a source category name, got {src!r}")
+            check_categories((dst,), where=f"category_map[{src!r}]")
+        if self.few_instances_split not in SPLITS:
+            raise CartbenchError(
+                f"expected few_instances_split in {SPLITS}, got {self.few_instances_split!r}"
+            )
         if self.samples_per_shard < 1:
             raise CartbenchError(f"expected samples_per_shard >= 1, got {self.samples_per_shard}")
         total = sum(self.split_fractions.values())

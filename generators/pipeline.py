@@ -21,6 +21,7 @@ import json
 import multiprocessing as mp
 import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,7 +32,7 @@ from cartbench.data.reader import open_split
 from cartbench.data.writer import SplitWriter
 from cartbench.errors import CartbenchError, DataFormatError
 from generators.config import GENERATOR_ID, SPLITS, GeneratorConfig
-from generators.splits import assign_instance_splits
+from generators.splits import MIN_INSTANCES_TO_SPLIT, FewInstancesWarning, assign_instance_splits
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,7 @@ class ShardResult:
     rejected: list[tuple[str, str]] = field(default_factory=list)
     seconds: float = 0.0
     reused: bool = False
+    collision_redraws: int = 0
 
 
 def sample_seed(seed: int, split: str, category: str, index: int) -> int:
@@ -95,12 +97,21 @@ def resolve_objects(config: GeneratorConfig, out_dir: Path) -> tuple[dict[str, l
         if not config.source_root:
             raise CartbenchError(f"--source {config.source} needs a dataset root folder")
         index = index_root(
-            Path(config.source_root), source=config.source, categories=list(config.categories)
+            Path(config.source_root),
+            source=config.source,
+            categories=None if config.category_map else list(config.categories),
         )
+    mapping = {k.lower(): v for k, v in config.category_map.items()}
     by_cat: dict[str, list] = {}
     for e in index.entries:
-        by_cat.setdefault(e.category, []).append((e.object_id, str(e.path)))
+        cat = mapping.get(e.category.lower(), e.category)
+        if cat in config.categories:
+            by_cat.setdefault(cat, []).append((e.object_id, str(e.path)))
     return by_cat, list(index.skipped)
+
+
+class GenerationWarning(UserWarning):
+    """A category of the configuration gives no samples in some split (reported, not fatal)."""
 
 
 def plan_shards(
@@ -108,18 +119,30 @@ def plan_shards(
 ) -> list[ShardTask]:
     """Every shard of every split, in a fixed order."""
     ids = {cat: [oid for oid, _ in objs] for cat, objs in objects.items()}
+    notes: list[str] = []
     for split in SPLITS:
         for cat in config.categories_of(split):
             if not ids.get(cat) and config.samples[split] > 0:
-                raise CartbenchError(
-                    f"no loadable {cat!r} objects in the {config.source} source; "
-                    f"see `cartbench objects list`"
-                )
+                if config.source == "builtin":
+                    raise CartbenchError(
+                        f"no loadable {cat!r} objects in the {config.source} source; "
+                        f"see `cartbench objects list`"
+                    )
+                note = (f"category {cat!r}: no loadable objects under {config.source_root}: "
+                        "no samples")
+                if note not in notes:
+                    notes.append(note)
+    if not any(ids.get(c) for split in SPLITS for c in config.categories_of(split)):
+        raise CartbenchError(
+            f"no loadable objects of the categories {list(config.categories)} in the "
+            f"{config.source} source {config.source_root}; see `cartbench objects list`"
+        )
     assignment = assign_instance_splits(
         {c: v for c, v in ids.items() if c in config.categories},
         config.split_fractions,
         config.split_seed,
         config.all_instances_to,
+        config.few_instances_split,
     )
     paths = {oid: p for objs in objects.values() for oid, p in objs}
     tasks = []
@@ -127,13 +150,21 @@ def plan_shards(
     for split in SPLITS:
         n = int(config.samples[split])
         for cat in config.categories_of(split):
+            if cat not in assignment:
+                continue
             refs = tuple(ObjectRef(oid, cat, paths[oid], split) for oid in assignment[cat][split])
             if n and not refs:
+                if len(ids[cat]) < MIN_INSTANCES_TO_SPLIT:
+                    notes.append(f"category {cat!r}: {len(ids[cat])} object(s), all in "
+                                 f"{config.few_instances_split}: no {split} samples")
+                    continue
                 raise CartbenchError(f"category {cat!r} has no object instance in split {split!r}")
             for shard, start in enumerate(range(0, n, config.samples_per_shard)):
                 count = min(config.samples_per_shard, n - start)
                 out = out_dir / "shards" / split / f"{cat}-{shard:04d}.h5"
                 tasks.append(ShardTask(split, cat, shard, start, count, refs, str(out), cfg_json))
+    for note in notes:
+        warnings.warn(note, GenerationWarning, stacklevel=2)
     return tasks
 
 
@@ -179,6 +210,7 @@ def run_shard(task: ShardTask) -> ShardResult:
     def maker_for(ref: ObjectRef):
         if ref.object_id not in makers:
             obj = load_object(Path(ref.path))
+            obj.category = ref.category  # the index's category, after the category map
             scene = renderer.open(obj)
             scenes.append(scene)
             makers[ref.object_id] = SampleMaker(obj, scene, camera, settings)
@@ -235,7 +267,9 @@ def run_shard(task: ShardTask) -> ShardResult:
     finally:
         for scene in scenes:
             scene.close()
-    return ShardResult(task, task.count, rejected, time.perf_counter() - t0)
+    redraws = sum(m.collision_redraws for m in makers.values())
+    return ShardResult(task, task.count, rejected, time.perf_counter() - t0,
+                       collision_redraws=redraws)
 
 
 # ---- the whole run -------------------------------------------------------------------------
@@ -249,6 +283,10 @@ class GenerateReport:
     shards_reused: int
     shards_run: int
     seconds: float
+    #: Categories without samples in some split (few instances, none loadable), as sentences.
+    warnings: list = field(default_factory=list)
+    #: State draws redone because a moving part passed through another part.
+    collision_redraws: int = 0
 
     def to_dict(self) -> dict:
         return {
@@ -259,6 +297,8 @@ class GenerateReport:
             "rejected_draws": self.rejected_draws,
             "shards_reused": self.shards_reused,
             "shards_run": self.shards_run,
+            "warnings": list(self.warnings),
+            "collision_redraws": self.collision_redraws,
             "seconds": round(self.seconds, 2),
         }
 
@@ -367,7 +407,13 @@ def generate(
     _check_out_dir(config, out)
     _clean_partials(out)
     objects, skipped = resolve_objects(config, out)
-    tasks = plan_shards(config, objects, out)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", GenerationWarning)
+        warnings.simplefilter("always", FewInstancesWarning)
+        tasks = plan_shards(config, objects, out)
+    plan_warnings = [str(w.message) for w in caught]
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     if only_shards is not None:
         i, n = only_shards
         mine = [t for k, t in enumerate(tasks) if k % n == i]
@@ -423,6 +469,8 @@ def generate(
         skipped_objects=skipped,
         rejected_draws=sum(len(r.rejected) for r in results),
         shards_reused=len(mine) - len(todo),
+        warnings=plan_warnings,
+        collision_redraws=sum(r.collision_redraws for r in results),
         shards_run=len(todo),
         seconds=time.perf_counter() - t0,
     )

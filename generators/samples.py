@@ -34,6 +34,7 @@ from cartbench.data.sample import (
 from cartbench.errors import CartbenchError
 from cartbench.tracks import DEFAULT_TRACK, ROTATED_YAW_RANGE_DEG
 from generators.articulation import ArticulatedObject, make_transform, rotation_about_axis
+from generators.collision import PartCollisionChecker
 from generators.render.camera import CameraSettings, sample_camera
 
 #: Largest image up-scaling tried for a view with fewer than N points (see the module docstring).
@@ -56,6 +57,9 @@ class SampleSettings:
     track: str = DEFAULT_TRACK
     camera_redraws: int = 8
     state_redraws: int = 6
+    #: State draws tried per state draw until no moving part passes through another part
+    #: (generators/collision.py), before and after the command.
+    collision_redraws: int = 64
     #: Only command parts of these joint types (the unseen split trains on revolute doors).
     command_joint_types: tuple[str, ...] = ("revolute", "prismatic")
     #: FPS kd-tree height (fpsample's bucket size is 2**h).
@@ -126,6 +130,9 @@ class SampleMaker:
             )
         link_part = obj.link_part_ids()
         self._part_of_link = link_part
+        self.collisions = PartCollisionChecker(obj)
+        #: State draws redone because parts passed through each other (reported per shard).
+        self.collision_redraws = 0
 
     def _labels_of(self, view) -> np.ndarray:
         lut = np.array([self._part_of_link[name] for name in view.link_names], dtype=np.int16)
@@ -135,16 +142,10 @@ class SampleMaker:
         st = self.settings
         n = st.num_points
         for _ in range(st.state_redraws):
-            states = {p.joint.name: float(rng.random()) for p in self.movable}
-            k_commanded = min(st.commands_per_sample, len(self.commandable))
-            chosen = rng.choice(len(self.commandable), size=k_commanded, replace=False)
-            commanded = [self.commandable[int(i)] for i in sorted(chosen)]
-            targets = {p.part_id: int(rng.integers(st.K)) for p in commanded}
-            after_states = dict(states)
-            for p in commanded:
-                after_states[p.joint.name] = targets[p.part_id] / (st.K - 1)
-            cfg_before = self.obj.configuration_from_states(states)
-            cfg_after = self.obj.configuration_from_states(after_states)
+            drawn = self._draw_states(rng)
+            if drawn is None:
+                continue
+            states, commanded, targets, cfg_before, cfg_after = drawn
             for _ in range(st.camera_redraws):
                 camera = sample_camera(rng, self.camera_settings)
                 before = self.scene.render(cfg_before, camera, rng=rng)
@@ -185,10 +186,33 @@ class SampleMaker:
                     self._labels_of(after)[sel_a],
                 )
         raise SampleRejected(
-            f"object {self.obj.object_id!r}: no view with >= {n} points and >= "
+            f"object {self.obj.object_id!r}: no state draw without parts passing through each "
+            f"other, or no view with >= {n} points and >= "
             f"{st.min_part_points} points on the commanded part after "
             f"{st.state_redraws} x {st.camera_redraws} draws"
         )
+
+    def _draw_states(self, rng: np.random.Generator):
+        """States, commanded parts, targets and both configurations, redrawn (counted in
+        :attr:`collision_redraws`) while parts pass through each other; None if they always do."""
+        st = self.settings
+        for _ in range(st.collision_redraws):
+            states = {p.joint.name: float(rng.random()) for p in self.movable}
+            k_commanded = min(st.commands_per_sample, len(self.commandable))
+            chosen = rng.choice(len(self.commandable), size=k_commanded, replace=False)
+            commanded = [self.commandable[int(i)] for i in sorted(chosen)]
+            targets = {p.part_id: int(rng.integers(st.K)) for p in commanded}
+            after_states = dict(states)
+            for p in commanded:
+                after_states[p.joint.name] = targets[p.part_id] / (st.K - 1)
+            cfg_before = self.obj.configuration_from_states(states)
+            cfg_after = self.obj.configuration_from_states(after_states)
+            if self.collisions.interpenetrating(cfg_before) or \
+                    self.collisions.interpenetrating(cfg_after):
+                self.collision_redraws += 1
+                continue
+            return states, commanded, targets, cfg_before, cfg_after
+        return None
 
     def _assemble(
         self,

@@ -215,7 +215,7 @@ def test_points_are_not_in_the_renderers_pixel_order(generated):
 
 
 def test_a_config_of_another_generator_version_is_refused(tmp_path):
-    with pytest.raises(CartbenchError, match="expected a configuration for cartbench-gen/3.*"
+    with pytest.raises(CartbenchError, match="expected a configuration for cartbench-gen/4.*"
                                              "cartbench-gen/2"):
         generate(tiny_config(generator_id="cartbench-gen/2"), tmp_path / "o", progress=False)
 

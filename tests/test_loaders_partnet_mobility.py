@@ -177,7 +177,9 @@ def test_limits_in_degrees_warn_and_urdf_is_trusted(tmp_path):
 def test_axis_disagreement_warns(tmp_path):
     edit = lambda t: t.replace('<axis xyz="-0 -1 -0"/>', '<axis xyz="0 1 0"/>')  # noqa: E731
     obj, found = _warnings_of(write_pm_object(tmp_path / "1", body_door_drawer(), urdf_edit=edit))
-    assert len(found) == 1 and "link_0" in found[0] and "axis" in found[0]
+    assert len(found) == 2 and "link_0" in found[0] and "axis" in found[0]
+    # The door now opens inwards, against the drawer: the front is no longer clear.
+    assert "front is ambiguous" in found[1] and obj.metadata["front"]["side"] == "-x"
     np.testing.assert_allclose(obj.joint_axis_world("joint_0")[0], [0, 0, 1], atol=1e-12)
 
 

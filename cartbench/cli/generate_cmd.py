@@ -29,6 +29,13 @@ def _shards(text: str) -> tuple[int, int]:
     return i, n
 
 
+def _category_pair(text: str) -> tuple[str, str]:
+    src, sep, dst = text.partition("=")
+    if not sep or not src.strip() or not dst.strip():
+        raise argparse.ArgumentTypeError(f"expected SOURCE=CATEGORY, got {text!r}")
+    return src.strip().lower(), dst.strip()
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--preset",
@@ -71,6 +78,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="I/N",
         help="run only shards k with k mod N == I (a cluster job array); "
         "a later run without it merges",
+    )
+    p.add_argument(
+        "--category-map",
+        nargs="+",
+        type=_category_pair,
+        default=None,
+        metavar="SOURCE=CATEGORY",
+        help="use objects of a source category outside the nine as one of the nine, e.g. "
+        "box=storage dishwasher=oven (source names as `cartbench objects list` shows them)",
+    )
+    p.add_argument(
+        "--few-instances-split",
+        choices=("train", "val", "test"),
+        default=None,
+        help="split that gets every object of a category with fewer than 3 (default test)",
     )
     p.add_argument("--out", required=True, help="output folder (resumable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -116,6 +138,10 @@ def resolve_config(args: argparse.Namespace):
         changes["seed"] = args.seed
     if args.split_seed is not None:
         changes["split_seed"] = args.split_seed
+    if args.category_map:
+        changes["category_map"] = dict(args.category_map)
+    if args.few_instances_split is not None:
+        changes["few_instances_split"] = args.few_instances_split
     return config.replace(**changes) if changes else config
 
 
@@ -135,8 +161,11 @@ def run(args: argparse.Namespace) -> int:
     )
     print(
         f"generated in {report.seconds:.1f} s: {report.shards_run} shards run, "
-        f"{report.shards_reused} reused, {report.rejected_draws} rejected draws"
+        f"{report.shards_reused} reused, {report.rejected_draws} rejected draws, "
+        f"{report.collision_redraws} state draws redone for parts passing through each other"
     )
+    for note in report.warnings:
+        print(f"warning: {note}")
     for name, path in report.files.items():
         print(f"  {name:13s} {path}")
     if report.skipped_objects:

@@ -31,6 +31,7 @@ import numpy as np
 
 from cartbench.errors import CartbenchError, DataFormatError
 from generators.articulation import ArticulatedObject, Joint
+from generators.front import face_front
 from generators.loaders.common import (
     CARTBENCH_CATEGORIES,
     emit_warnings,
@@ -304,7 +305,7 @@ def load_partnet_mobility(folder: Path | str) -> ArticulatedObject:
     URDF and ``mobility_v2.json`` are in ``metadata["warnings"]`` and are also issued with
     ``warnings.warn`` (:class:`generators.loaders.common.LoaderWarning`).
     """
-    obj = _build(folder, load_meshes=True)
+    obj = face_front(_build(folder, load_meshes=True), Path(folder))
     emit_warnings(obj.object_id, obj.metadata["warnings"])
     return obj.normalized()
 

@@ -49,6 +49,7 @@ from generators.articulation import (
     make_transform,
     rotation_about_axis,
 )
+from generators.front import face_front
 from generators.loaders.common import (
     CARTBENCH_CATEGORIES,
     emit_warnings,
@@ -296,7 +297,7 @@ def load_shape2motion(
     ``category`` defaults to the parent folder's name, lower-cased ("refrigerator" -> "fridge");
     ``object_id`` is ``"<category>_<instance folder>"``.
     """
-    obj = _build(Path(instance_folder), category)
+    obj = face_front(_build(Path(instance_folder), category), Path(instance_folder))
     emit_warnings(obj.object_id, obj.metadata["warnings"])
     return obj.normalized()
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from generators.articulation import ArticulatedObject
 
@@ -27,15 +26,10 @@ from generators.articulation import ArticulatedObject
 POINTS_PER_LINK = 1024
 #: Each box is shrunk by this much on every side (D), at most a quarter of its extent.
 MARGIN_D = 0.004
-#: A pair interpenetrates when more than this many points (and this share of the link's points)
-#: are inside the other's box beyond the all-closed baseline (a hinge edge grazing its frame
-#: stays under it).
-MIN_POINTS = 8
-MIN_FRACTION = 0.02
-#: A link's box is an obstacle only when the link's convex hull fills at least this share of
-#: it (doors, drawers, trays, bodies); a slanted or L-shaped link (a stapler's arm, a temple of
-#: eyeglasses) would claim empty space.
-MIN_BOX_FILL = 0.5
+#: A pair interpenetrates when more than this many of their points (and this share of one link's
+#: points), counted both ways, are inside the other's box beyond the all-closed baseline.
+MIN_POINTS = 4
+MIN_FRACTION = 0.005
 
 
 def surface_points(vertices: np.ndarray, faces: np.ndarray, n: int,
@@ -51,20 +45,6 @@ def surface_points(vertices: np.ndarray, faces: np.ndarray, n: int,
     a, b, c = 1.0 - s, s * (1.0 - r2), s * r2
     t = tri[pick]
     return a[:, None] * t[:, 0] + b[:, None] * t[:, 1] + c[:, None] * t[:, 2]
-
-
-def box_fill(mesh) -> float:
-    """Convex-hull volume of ``mesh`` over its axis-aligned box volume (0 for a flat mesh)."""
-    v = np.asarray(mesh.vertices, np.float64)
-    extent = v.max(axis=0) - v.min(axis=0)
-    box = float(np.prod(extent))
-    if not box > 0:
-        return 0.0
-    try:
-        hull = ConvexHull(v)
-    except (QhullError, ValueError):
-        return 0.0
-    return float(hull.volume) / box
 
 
 class PartCollisionChecker:
@@ -88,8 +68,6 @@ class PartCollisionChecker:
             pts.append(surface_points(v, f, points_per_link, rng))
             a, b = v.min(axis=0), v.max(axis=0)
             margin = np.minimum(MARGIN_D, 0.25 * (b - a))
-            if box_fill(link.mesh) < MIN_BOX_FILL:
-                a, b, margin = np.zeros(3), -np.ones(3), np.zeros(3)  # an empty box
             lo.append(a + margin)
             hi.append(b - margin)
         self.points = np.stack(pts) if pts else np.zeros((0, points_per_link, 3))
@@ -121,8 +99,9 @@ class PartCollisionChecker:
         return np.where(self.pairs, out, 0)
 
     def interpenetrating(self, configuration: Mapping[str, float]) -> list[tuple[str, str]]:
-        """Link pairs (moving into, other) that pass through each other at ``configuration``."""
-        extra = self.counts(configuration) - self.baseline
+        """Link pairs that pass through each other at ``configuration``."""
+        extra = np.maximum(self.counts(configuration) - self.baseline, 0)
+        both = extra + extra.T
         limit = max(MIN_POINTS, MIN_FRACTION * self.points.shape[1])
-        rows, cols = np.nonzero(extra > limit)
+        rows, cols = np.nonzero(np.triu(both > limit))
         return [(self.links[i], self.links[j]) for i, j in zip(rows, cols, strict=True)]

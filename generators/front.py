@@ -24,7 +24,6 @@ import numpy as np
 
 from cartbench.errors import DataFormatError
 from generators.articulation import ArticulatedObject, make_transform, rotation_about_axis
-from generators.loaders.common import read_json
 
 FRONT_FILE = "cartbench-front.json"
 FRONT_CATEGORIES: tuple[str, ...] = ("cabinet", "storage", "table", "oven", "microwave", "fridge")
@@ -75,6 +74,8 @@ def find_front(obj: ArticulatedObject) -> tuple[str | None, float]:
 
 def read_override(folder: Path) -> str | None:
     """The side named by ``folder/cartbench-front.json``, or None when there is no such file."""
+    from generators.loaders.common import read_json  # the loaders import this module
+
     path = folder / FRONT_FILE
     if not path.is_file():
         return None

@@ -174,8 +174,8 @@ def _check_datasets(p: Path, h5: h5py.File, info: SplitInfo) -> None:
                 )
             if not isinstance(link, h5py.HardLink):
                 raise DataFormatError(
-                    f"{p}: dataset {key}: expected a dataset stored in this file, got a "
-                    f"{type(link).__name__}"
+                    f"{p}: dataset {key}: expected a dataset stored in this file, got a link "
+                    f"({type(link).__name__})"
                 )
             ds = h5[table].get(f.name)
             if not isinstance(ds, h5py.Dataset):
@@ -235,12 +235,12 @@ class SplitFile:
                         f"{'none' if link is None else type(link).__name__}"
                     )
             _check_datasets(self.path, self._h5, self.info)
-        except (KeyError, OSError, ValueError, TypeError) as exc:
-            self._h5.close()
-            raise DataFormatError(f"{self.path}: damaged file: {exc}") from exc
         except DataFormatError:
             self._h5.close()
             raise
+        except (KeyError, OSError, ValueError, TypeError) as exc:
+            self._h5.close()
+            raise DataFormatError(f"{self.path}: damaged file: {exc}") from exc
         self._cache: dict[str, np.ndarray] = {}
 
     # ---- whole columns -----------------------------------------------------------------

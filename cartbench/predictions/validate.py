@@ -148,6 +148,12 @@ def _attr(v):
     return v
 
 
+def _read_failure(exc: Exception) -> str:
+    """The message for an attribute that cannot be read or decoded."""
+    text = str(exc)
+    return text if text.startswith("expected") else f"expected a readable attribute, got {text}"
+
+
 def _check_attrs(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> bool:
     """Root attributes; False when the file cannot be read further."""
     attrs = {}
@@ -158,7 +164,7 @@ def _check_attrs(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> bool
         try:
             v = _attr(h5.attrs[name])
         except (OSError, TypeError, ValueError) as exc:
-            rep.add("error", name, f"expected a readable attribute, got {exc}")
+            rep.add("error", name, _read_failure(exc))
             continue
         ok = (
             isinstance(v, (bool, np.bool_))
@@ -229,7 +235,7 @@ def _check_track(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> None
     try:
         made_on = _attr(h5.attrs["data_track"])
     except (OSError, TypeError, ValueError) as exc:
-        rep.add("error", "data_track", f"expected a readable attribute, got {exc}")
+        rep.add("error", "data_track", _read_failure(exc))
         return
     if made_on not in TRACKS:
         rep.add("error", "data_track", f"expected a track in {TRACKS}, got {made_on!r}")

@@ -76,11 +76,13 @@ def secret_seed_of(path: Path, info) -> int:
 
 def _check_full(path: Path):
     from cartbench.data import open_split
+    from cartbench.data.check import check_split
 
     if not path.is_file():
         raise CartbenchError(f"{path}: expected the board's full test split file, got no such file")
     with open_split(path) as d:
         info = d.info
+        check_split(d)
     if info.kind != "full" or info.split != "test" or not info.has_after:
         raise CartbenchError(
             f"{path.name}: expected a full test split with after-clouds (kind 'full', split "

@@ -31,7 +31,13 @@ import numpy as np
 
 from cartbench.errors import CartbenchError, DataFormatError
 from generators.articulation import ArticulatedObject, Joint
-from generators.loaders.common import CARTBENCH_CATEGORIES, emit_warnings, read_json
+from generators.front import face_front
+from generators.loaders.common import (
+    CARTBENCH_CATEGORIES,
+    emit_warnings,
+    read_json,
+    require_part_geometry,
+)
 from generators.loaders.index import IndexEntry, LoadIndex, find_object_folders
 from generators.loaders.urdf import parse_urdf
 
@@ -266,6 +272,8 @@ def _build(folder: Path | str, load_meshes: bool) -> ArticulatedObject:
     obj = parse_urdf(folder / URDF_FILE, object_id=folder.name, source=SOURCE,
                      load_meshes=load_meshes)
     obj, helpers = _mark_screws(obj)
+    if load_meshes:
+        require_part_geometry(obj, f"object {folder.name!r} file {folder / URDF_FILE}")
     warnings_: list[str] = []
     annotation_path = folder / ANNOTATION_FILE
     if annotation_path.is_file():
@@ -297,7 +305,7 @@ def load_partnet_mobility(folder: Path | str) -> ArticulatedObject:
     URDF and ``mobility_v2.json`` are in ``metadata["warnings"]`` and are also issued with
     ``warnings.warn`` (:class:`generators.loaders.common.LoaderWarning`).
     """
-    obj = _build(folder, load_meshes=True)
+    obj = face_front(_build(folder, load_meshes=True), Path(folder))
     emit_warnings(obj.object_id, obj.metadata["warnings"])
     return obj.normalized()
 

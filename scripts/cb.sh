@@ -16,7 +16,7 @@ setup() {
   if [ ! -f "$stamp" ] || [ "$root/pyproject.toml" -nt "$stamp" ]; then
     "$venv/bin/python" -m pip install -q --upgrade pip
     "$venv/bin/python" -m pip install -q "torch==2.13.0"
-    "$venv/bin/python" -m pip install -q -e "$root[test,leaderboard]"
+    "$venv/bin/python" -m pip install -q -e "$root[test,leaderboard,sapien]"
     touch "$stamp"
   fi
 }

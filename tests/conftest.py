@@ -8,11 +8,17 @@ library objects per category; a few seconds). It maps "train", "val", "test", "t
 ``cart_default_without``: ``(section, field) -> CartConfig``, the Cart ``default`` recipe read
 back as a ``cart.pt`` saved before ``section.field`` existed would be (the field left out).
 
+``require_renderer(name)``: call at the start of a test that renders with ``name``; for
+"sapien" it skips the test, with SAPIEN's own reason, when the package or a usable Vulkan device
+is missing (``scripts/install-vulkan.sh`` provides one), and fails it instead when
+``CARTBENCH_REQUIRE_SAPIEN=1`` (set by ``.ci/run``, so CI never skips them silently).
+
 The suite runs torch single-threaded (``OMP_NUM_THREADS=1``, set below).
 """
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -21,6 +27,31 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import pytest
+
+
+@functools.cache
+def _sapien_unavailable() -> str | None:
+    """Why the 'sapien' renderer cannot run in this process, or None when it can."""
+    from cartbench.errors import CartbenchError
+    from generators.render import get_renderer
+
+    try:
+        get_renderer("sapien")
+    except CartbenchError as e:
+        return str(e)
+    return None
+
+
+def require_renderer(name: str) -> None:
+    """Skip (or, with CARTBENCH_REQUIRE_SAPIEN=1, fail) a SAPIEN test that cannot run here."""
+    if name != "sapien":
+        return
+    reason = _sapien_unavailable()
+    if reason is None:
+        return
+    if os.environ.get("CARTBENCH_REQUIRE_SAPIEN") == "1":
+        pytest.fail(f"CARTBENCH_REQUIRE_SAPIEN=1 but the sapien renderer cannot run: {reason}")
+    pytest.skip(f"sapien renderer unavailable: {reason}")
 
 
 @pytest.fixture(scope="session")

@@ -1,7 +1,9 @@
 """Depth renderers with per-link labels (generators/render/*).
 
 The test object is a cabinet made of boxes (an open-front body with a shelf, a hinged door and a
-drawer), so the exact distance of a point to each link's surface is computed analytically.
+drawer), so the exact distance of a point to each link's surface is computed analytically. The
+SAPIEN cases really render (Vulkan, lavapipe on a CPU machine); ``require_renderer`` skips them,
+with the reason, where no usable Vulkan device exists.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import types
 import numpy as np
 import pytest
 import trimesh
+from conftest import require_renderer
 
 from cartbench.errors import CartbenchError
 from generators.articulation import ArticulatedObject, Joint, Link, make_transform
@@ -117,20 +120,26 @@ def cabinet() -> ArticulatedObject:
 
 @pytest.fixture(scope="module")
 def views(cabinet):
-    """The open cabinet rendered by both CPU renderers from the front camera at 320x240."""
-    cam = front_camera()
+    """``name -> view``: the open cabinet rendered by renderer ``name`` from the front camera at
+    320x240 (rendered once per module and renderer)."""
     out = {}
-    for name in ("pybullet", "raycast"):
-        with get_renderer(name).open(cabinet) as scene:
-            out[name] = scene.render(OPEN, cam)
-    return out
+
+    def view(name: str):
+        require_renderer(name)
+        if name not in out:
+            with get_renderer(name).open(cabinet) as scene:
+                out[name] = scene.render(OPEN, front_camera())
+        return out[name]
+
+    return view
 
 
 @pytest.mark.parametrize(
-    "renderer, median_tol, max_tol", [("pybullet", 1e-5, 1e-3), ("raycast", 1e-9, 1e-7)]
+    "renderer, median_tol, max_tol",
+    [("pybullet", 1e-5, 1e-3), ("raycast", 1e-9, 1e-7), ("sapien", 1e-5, 1e-3)],
 )
 def test_points_lie_on_their_own_link(cabinet, views, renderer, median_tol, max_tol):
-    view = views[renderer]
+    view = views(renderer)
     assert view.link_names == ("body", "door", "drawer")
     counts = view.link_counts()
     assert min(counts.values()) > 1000, counts  # the 60-degree door and the drawer are in view
@@ -144,22 +153,26 @@ def test_points_lie_on_their_own_link(cabinet, views, renderer, median_tol, max_
     assert np.mean(own <= nearest + 1e-6) > 0.999
 
 
-@pytest.mark.parametrize("renderer", ["pybullet", "raycast"])
-def test_points_lie_on_their_pixel_rays(views, renderer):
-    view = views[renderer]
+# SAPIEN's positions are float32 camera-space coordinates: ~1e-7 relative, ~1e-4 pixel here.
+@pytest.mark.parametrize(
+    "renderer, atol", [("pybullet", 1e-6), ("raycast", 1e-6), ("sapien", 1e-3)]
+)
+def test_points_lie_on_their_pixel_rays(views, renderer, atol):
+    view = views(renderer)
     cam = front_camera()
     c = (view.points - cam.pose[:3, 3]) @ cam.pose[:3, :3]
     u = cam.fx * c[:, 0] / c[:, 2] + cam.cx
     v = cam.fy * c[:, 1] / c[:, 2] + cam.cy
-    np.testing.assert_allclose(u, view.pixel_rc[:, 1], atol=1e-6)
-    np.testing.assert_allclose(v, view.pixel_rc[:, 0], atol=1e-6)
+    np.testing.assert_allclose(u, view.pixel_rc[:, 1], atol=atol)
+    np.testing.assert_allclose(v, view.pixel_rc[:, 0], atol=atol)
     # Row-major pixel order.
     key = view.pixel_rc[:, 0] * cam.width + view.pixel_rc[:, 1]
     assert np.all(np.diff(key) > 0)
 
 
-def test_renderers_agree_per_link(views):
-    a, b = views["pybullet"], views["raycast"]
+@pytest.mark.parametrize("other", ["raycast", "sapien"])
+def test_renderers_agree_per_link(views, other):
+    a, b = views("pybullet"), views(other)
     ca, cb = a.link_counts(), b.link_counts()
     for name in ca:
         assert abs(ca[name] - cb[name]) <= 0.02 * cb[name], (ca, cb)
@@ -173,8 +186,9 @@ def test_renderers_agree_per_link(views):
     assert np.mean(images[0][foreground] == images[1][foreground]) >= 0.98
 
 
-@pytest.mark.parametrize("renderer", ["pybullet", "raycast"])
+@pytest.mark.parametrize("renderer", ["pybullet", "raycast", "sapien"])
 def test_links_move_with_the_configuration(cabinet, renderer):
+    require_renderer(renderer)
     cam = front_camera(160, 120)
     with get_renderer(renderer).open(cabinet) as scene:
         closed = scene.render(None, cam)
@@ -193,8 +207,9 @@ def test_links_move_with_the_configuration(cabinet, renderer):
     )
 
 
-@pytest.mark.parametrize("renderer", ["pybullet", "raycast"])
+@pytest.mark.parametrize("renderer", ["pybullet", "raycast", "sapien"])
 def test_single_sided_panel_seen_from_its_back(renderer):
+    require_renderer(renderer)
     # One quad whose winding faces +x, seen from -x: back-face culling would hide it.
     quad = trimesh.Trimesh(
         vertices=[[0, -0.3, -0.3], [0, 0.3, -0.3], [0, 0.3, 0.3], [0, -0.3, 0.3]],
@@ -236,8 +251,9 @@ def test_large_mesh_is_split_into_chunks_and_still_exact():
     assert abs(counts["pybullet"] - counts["raycast"]) <= 0.01 * counts["raycast"]
 
 
-@pytest.mark.parametrize("renderer", ["pybullet", "raycast"])
+@pytest.mark.parametrize("renderer", ["pybullet", "raycast", "sapien"])
 def test_view_without_the_object_and_links_without_geometry(renderer):
+    require_renderer(renderer)
     obj = make_cabinet({"marker": (trimesh.Trimesh(), "body")})
     away = Camera.look_at((-1.5, 0, 0), (-3.0, 0, 0), width=32, height=24, fov_y_deg=40)
     with get_renderer(renderer).open(obj) as scene:

@@ -41,7 +41,7 @@ from generators.render.camera import Camera
 from generators.render.pybullet_renderer import _matrix_to_quaternion_xyzw, culling_is_safe
 
 _INSTALL_HINT = (
-    "install it with pip install 'cartbench[sapien]' and a Vulkan driver (on a CPU-only "
+    "it needs pip install 'cartbench[sapien]' and a Vulkan driver (on a CPU-only "
     "Debian 12 machine: sudo bash scripts/install-vulkan.sh), or use the default 'pybullet' "
     "renderer (or 'raycast'), which run on any CPU"
 )

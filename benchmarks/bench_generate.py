@@ -33,6 +33,7 @@ import trimesh  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from cartbench.data import SplitWriter  # noqa: E402
+from cartbench.errors import CartbenchError  # noqa: E402
 from generators.articulation import ArticulatedObject, Link  # noqa: E402
 from generators.library import build_library  # noqa: E402
 from generators.loaders import load_object  # noqa: E402
@@ -119,6 +120,14 @@ def main() -> None:
     ap.add_argument("--image", nargs=2, type=int, default=[320, 240], metavar=("W", "H"),
                     help="camera image size in pixels (default 320 240, the default preset's)")
     args = ap.parse_args()
+    for r in list(args.renderers):
+        try:
+            get_renderer(r)
+        except CartbenchError as e:
+            print(f"{r}: unavailable, left out: {e}")
+            args.renderers.remove(r)
+    if not args.renderers:
+        raise SystemExit("no renderer available")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         build_library(tmp / "lib", per_category=3, categories=["cabinet"],

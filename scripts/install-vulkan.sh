@@ -67,7 +67,7 @@ else
   as_root=()
 fi
 
-if grep -rqsE '(^|\s)bookworm-backports(\s|$)' /etc/apt/sources.list /etc/apt/sources.list.d/; then
+if grep -rqsE '^[^#]*(^|\s)bookworm-backports(\s|$)' /etc/apt/sources.list /etc/apt/sources.list.d/; then
   say "apt already has a bookworm-backports source; no source added."
 else
   # The mirror of the machine's own bookworm source (deb822 or one-line format).
@@ -92,10 +92,17 @@ export DEBIAN_FRONTEND=noninteractive
 say "apt-get update"
 "${as_root[@]}" apt-get -o DPkg::Lock::Timeout=900 update -qq
 packages=(mesa-vulkan-drivers libvulkan1)
-say "packages apt-get install -t bookworm-backports ${packages[*]} installs or upgrades (old -> new version):"
-"${as_root[@]}" apt-get -o DPkg::Lock::Timeout=900 install -s -t bookworm-backports "${packages[@]}" \
-  | sed -nE 's/^Inst ([^ ]+) (\[([^]]*)\] )?\(([^ ]+).*/  \1: \3 -> \4/p' | sed -E 's/: +->/: (none) ->/'
-"${as_root[@]}" apt-get -o DPkg::Lock::Timeout=900 install -y -qq -t bookworm-backports "${packages[@]}" >/dev/null
+plan="$("${as_root[@]}" apt-get -o DPkg::Lock::Timeout=900 install -s -t bookworm-backports \
+  "${packages[@]}" | sed -nE 's/^Inst ([^ ]+) (\[([^]]*)\] )?\(([^ ]+).*/  \1: \3 -> \4/p' \
+  | sed -E 's/: +->/: (none) ->/')"
+if [ -n "$plan" ]; then
+  say "apt-get install -t bookworm-backports ${packages[*]} installs or upgrades (old -> new version):"
+  echo "$plan"
+  "${as_root[@]}" apt-get -o DPkg::Lock::Timeout=900 install -y -qq -t bookworm-backports \
+    "${packages[@]}" >/dev/null
+else
+  say "${packages[*]} from bookworm-backports are installed already; no package changed."
+fi
 
 if device="$(probe)"; then
   say "SAPIEN now renders with $device."

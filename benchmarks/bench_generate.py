@@ -3,9 +3,11 @@
     python benchmarks/bench_generate.py [--points 8192] [--samples 40] [--image 320 240]
         [--renderers pybullet raycast sapien] [--objects PARTNET_FOLDER ...]
 
-One process, one core (``OMP_NUM_THREADS=1``): samples/s/core for a whole sample (random state,
-camera, before and after views, farthest-point sampling to N, labels) and written to HDF5; peak
-resident memory of the process; bytes per 1,000 samples of the written file (lzf + shuffle).
+One process, one core (``OMP_NUM_THREADS=1``, and ``LP_NUM_THREADS=1`` for SAPIEN on lavapipe,
+whose rasteriser otherwise starts a thread per core): samples/s/core for a whole sample (random
+state, camera, before and after views, farthest-point sampling to N, labels) and written to
+HDF5; peak resident memory of the process; bytes per 1,000 samples of the written file (lzf +
+shuffle).
 "Heavy" is the same built-in cabinet with every link mesh subdivided to about 100k triangles in
 total; ``--objects`` adds PartNet-Mobility object folders. The first sample of each (object,
 renderer) is a warm-up outside the timing (SAPIEN compiles its shaders on its first picture).
@@ -27,6 +29,7 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("LP_NUM_THREADS", "1")  # lavapipe's rasteriser threads (SAPIEN on a CPU)
 
 import numpy as np  # noqa: E402
 import trimesh  # noqa: E402

@@ -67,6 +67,7 @@ else
   as_root=()
 fi
 
+say "installing Mesa's lavapipe Vulkan driver from Debian's bookworm-backports; this changes the system: an apt source for that suite and the Mesa packages listed below (system-wide)."
 if grep -rqsE '^[^#]*(^|\s)bookworm-backports(\s|$)' /etc/apt/sources.list /etc/apt/sources.list.d/; then
   say "apt already has a bookworm-backports source; no source added."
 else

@@ -128,7 +128,8 @@ def test_no_vulkan_device_is_a_clear_cli_error(tmp_path):
     env = dict(os.environ, VK_ICD_FILENAMES=str(tmp_path / "no-driver.json"))
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
     proc = subprocess.run(
-        [sys.executable, "-m", "cartbench", "generate", "--preset", "demo", "--categories",
+        [sys.executable, "-c", "import sys; from cartbench.cli.main import main; "
+         "sys.exit(main(sys.argv[1:]))", "generate", "--preset", "demo", "--categories",
          "laptop", "--samples", "1,1,1", "--renderer", "sapien", "--out", str(tmp_path / "out"),
          "--no-progress"],
         env=env, capture_output=True, text=True, timeout=300,

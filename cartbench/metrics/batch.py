@@ -239,9 +239,11 @@ def score_batch(truth: TruthBatch, pred: PredictionBatch, chunk: int = 1024) -> 
         gslot_pt = np.where(gc >= 0, slot[np.maximum(gc, 0)] if len(slot) else ident, ident)
         pts = truth.points[a:b]
         disp = mm.displacement_error(pts, pslot_pt, Rp_s, tp_s, gslot_pt, Rg_s, tg_s)
-        still = np.full_like(pslot_pt, ident)
-        nothing_moved = mm.displacement_error(pts, still, Rp_s, tp_s, gslot_pt, Rg_s, tg_s)
-        disp = np.where(np.isfinite(disp), disp, nothing_moved)
+        bad = np.flatnonzero(~np.isfinite(disp))
+        if len(bad):  # an overflowing prediction scores "nothing moved" (a penalty)
+            still = np.full_like(pslot_pt[bad], ident)
+            disp[bad] = mm.displacement_error(pts[bad], still, Rp_s[bad], tp_s[bad],
+                                              gslot_pt[bad], Rg_s[bad], tg_s[bad])
         if pred.manipulated is not None and pred.has_manipulated is not None:
             given = np.asarray(pred.has_manipulated[a:b], bool) & answered[a:b]
             if given.any():

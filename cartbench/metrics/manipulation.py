@@ -90,19 +90,21 @@ def displacement_error(
     S, N = gt_slot.shape
     K = R_pred.shape[1]
     # One affine map (A, b) = (R_p - R_g, t_p - t_g) per (shape, pred slot, true slot); points
-    # that neither side moves have A = 0, b = 0 and are skipped.
-    A = (R_pred[:, :, None] - R_gt[:, None, :]).reshape(S * K * K, 9)
-    b = (t_pred[:, :, None] - t_gt[:, None, :]).reshape(S * K * K, 3)
+    # that neither side moves have A = 0, b = 0 and are skipped. Components are gathered one
+    # at a time (rows of A.T), which reads far less memory than gathering 9-vectors per point.
+    A = (R_pred[:, :, None] - R_gt[:, None, :]).reshape(S * K * K, 9).T.copy()
+    b = (t_pred[:, :, None] - t_gt[:, None, :]).reshape(S * K * K, 3).T.copy()
     moving = (pred_slot != K - 1) | (gt_slot != K - 1)
     srow = np.nonzero(moving)[0]
     pair = (srow * K + pred_slot[moving]) * K + gt_slot[moving]
-    x = np.asarray(points)[moving].astype(np.float64)
-    Ap, bp = A[pair], b[pair]
-    d0 = Ap[:, 0] * x[:, 0] + Ap[:, 1] * x[:, 1] + Ap[:, 2] * x[:, 2] + bp[:, 0]
-    d1 = Ap[:, 3] * x[:, 0] + Ap[:, 4] * x[:, 1] + Ap[:, 5] * x[:, 2] + bp[:, 1]
-    d2 = Ap[:, 6] * x[:, 0] + Ap[:, 7] * x[:, 1] + Ap[:, 8] * x[:, 2] + bp[:, 2]
-    dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-    return np.bincount(srow, weights=dist, minlength=S) / N
+    x = np.asarray(points)[moving].astype(np.float64).T
+    squared = np.zeros(len(pair))
+    for r in range(3):
+        d = b[r][pair]
+        for c in range(3):
+            d += A[3 * r + c][pair] * x[c]
+        squared += d * d
+    return np.bincount(srow, weights=np.sqrt(squared), minlength=S) / N
 
 
 def cloud_displacement_error(pred_cloud: np.ndarray, true_cloud: np.ndarray) -> np.ndarray:

@@ -26,10 +26,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from cartbench.codes import PRISMATIC, REVOLUTE  # noqa: F401  (re-exported)
 from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 
-REVOLUTE, PRISMATIC = 0, 1
 #: The fully-open revolute state of the convention: 90 degrees (Cart Sec. 5, conventions.md).
 REVOLUTE_RANGE = math.pi / 2
 

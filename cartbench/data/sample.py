@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-JOINT_TYPE_CODES: dict[str, int] = {"revolute": 0, "prismatic": 1}
-JOINT_TYPE_NAMES: tuple[str, ...] = ("revolute", "prismatic")
+from cartbench.codes import JOINT_TYPE_CODES, JOINT_TYPE_NAMES  # noqa: F401  (re-exported)
+
 STATIC_STATE_SENTINEL: float = -1.0
 
 

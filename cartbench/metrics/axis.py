@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from cartbench.codes import MIN_AXIS_NORM
+
 #: Below this norm a predicted direction cannot be normalised (metrics.md: "axes normalisable").
-MIN_AXIS_NORM = 1e-9
 #: ``norm(u x g)`` under which two unit directions count as parallel for the line distance.
 PARALLEL_TOL = 1e-6
 

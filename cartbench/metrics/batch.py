@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cartbench.codes import PRISMATIC, REVOLUTE
 from cartbench.metrics import axis as axm
 from cartbench.metrics import manipulation as mm
 from cartbench.metrics import motion as mo
@@ -24,8 +25,6 @@ from cartbench.metrics.penalties import (
     penalty_motion_error,
     usable,
 )
-
-REVOLUTE, PRISMATIC = 0, 1
 
 
 @dataclass

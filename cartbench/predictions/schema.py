@@ -10,13 +10,13 @@ from dataclasses import dataclass
 import h5py
 import numpy as np
 
+from cartbench.codes import JOINT_TYPE_CODES, JOINT_TYPE_NAMES  # noqa: F401  (re-exported)
+
 FORMAT_NAME = "cartbench-predictions"
 FORMAT_VERSION = 1
 STR = h5py.string_dtype("utf-8")
 #: Largest ``settings`` JSON the reader and validator accept, in bytes.
 MAX_SETTINGS_BYTES = 1 << 20
-JOINT_TYPE_CODES: dict[str, int] = {"revolute": 0, "prismatic": 1}
-JOINT_TYPE_NAMES: tuple[str, ...] = ("revolute", "prismatic")
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from cartbench.codes import MIN_AXIS_NORM
 from cartbench.errors import CartbenchError
 from cartbench.h5io import attr_text
 from cartbench.metrics.axis import unit_vectors
@@ -43,7 +44,6 @@ MAX_LISTED = 20
 MAX_ID_CHARS = 512
 #: Rows of ``samples/point_part`` read at a time.
 BLOCK_ROWS = 256
-MIN_AXIS_NORM = 1e-9
 
 
 @dataclass(frozen=True)

@@ -222,7 +222,7 @@ def test_malformed_data_file_is_refused(base, tmp_path, capsys, name, edit, fiel
     rc_e, text_e = _cli(capsys, "evaluate", base["pred"], "--data", bad, "--json",
                         tmp_path / "report.json")
     rc_l, text_l = _cli(capsys, "leaderboard", "init", "--board", tmp_path / "board",
-                        "--labels", bad)
+                        "--split", bad)
     for rc, text in ((rc_v, text_v), (rc_e, text_e), (rc_l, text_l)):
         assert rc == 2, text
         assert field in text and str(bad.name) in text, text

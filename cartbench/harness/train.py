@@ -174,6 +174,77 @@ def _info(path, what: str):
         return f.info
 
 
+def _check_request(cls: type[Predictor], nproc, epochs, device: str, torchrun: bool) -> None:
+    """Refuse what cannot train: a method that does not learn, bad --nproc / --epochs."""
+    if not cls.trainable:
+        raise CartbenchError(f"method {cls.name!r} does not learn; there is nothing to train. "
+                             f"Run it directly: cartbench predict --method {cls.name} ...")
+    if not isinstance(nproc, int) or nproc < 1:
+        raise CartbenchError(f"expected --nproc >= 1, got {nproc!r}")
+    if (nproc > 1 or torchrun) and not cls.data_parallel:
+        raise CartbenchError(f"method {cls.name!r} trains in one process only (its training "
+                             "loop does not average gradients over processes); drop --nproc")
+    if nproc > 1 and torchrun:
+        raise CartbenchError("--nproc starts its own processes; under torchrun leave it out "
+                             "(torchrun's --nproc-per-node sets the process count)")
+    if epochs is not None and (not isinstance(epochs, int) or epochs < 1):
+        raise CartbenchError(f"expected --epochs >= 1, got {epochs!r}")
+    check_device(device)
+
+
+def _data_infos(train_path, val_path):
+    """The training and validation files' infos; a validation file of another K or track is
+    refused."""
+    train_info = _info(train_path, "training")
+    val_info = None if val_path is None else _info(val_path, "validation")
+    if val_info is not None and val_info.K != train_info.K:
+        raise CartbenchError(f"{val_path}: K = {val_info.K}, but the training file has "
+                             f"K = {train_info.K}")
+    if val_info is not None:
+        refuse_cross_track(val_info.track, train_info.track, what=f"validation file {val_path}",
+                           against_what=f"training file {train_path}")
+    return train_info, val_info
+
+
+def _open_run_folder(out: Path, run_key: dict, resume: bool,
+                     predictor: Predictor) -> tuple[Checkpoint | None, bool]:
+    """Start or reopen the run folder: ``(checkpoint resumed from, training already done)``.
+
+    A new run needs a new or empty folder; a resumed one must match ``run_key`` exactly.
+    """
+    marker = out / "run.json"
+    if not marker.is_file():
+        if out.exists() and any(out.iterdir()):
+            raise CartbenchError(f"{out}: expected a new or empty folder for a training run, "
+                                 "got one with other files")
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / f".run.json.tmp-{os.getpid()}"
+        tmp.write_text(json.dumps(run_key, indent=1, sort_keys=True))
+        os.replace(tmp, marker)
+        return None, False
+    if not resume:
+        raise CartbenchError(f"{out} already holds a training run; pass --resume to "
+                             "continue it, or choose another --out folder")
+    try:
+        old = json.loads(marker.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise CartbenchError(f"{marker}: unreadable ({exc})") from exc
+    diff = sorted(k for k in run_key if old.get(k) != run_key[k])
+    if diff:
+        raise CartbenchError(f"{out}: cannot resume, the run differs in {', '.join(diff)} "
+                             f"(was {[old.get(k) for k in diff]}, now "
+                             f"{[run_key[k] for k in diff]})")
+    if (out / "final" / "meta.json").is_file():
+        return None, True
+    resumed = latest_checkpoint(out)
+    if resumed is not None:
+        predictor.load(resumed.state_dir)
+        _truncate_log(out / "log.csv", int(resumed.meta["step"]))
+    else:
+        (out / "log.csv").unlink(missing_ok=True)
+    return resumed, False
+
+
 def train(
     method: str | type[Predictor],
     train_path: str | os.PathLike,
@@ -190,31 +261,13 @@ def train(
 ) -> TrainResult:
     """Train ``method`` into ``out_dir`` (layout in the module docstring), in ``nproc``
     data-parallel processes when ``nproc > 1``."""
+    from cartbench.harness.checkpoints import read_checkpoint
+
     t0 = time.perf_counter()
     cls = get_method(method) if isinstance(method, str) else method
-    if not cls.trainable:
-        raise CartbenchError(f"method {cls.name!r} does not learn; there is nothing to train. "
-                             f"Run it directly: cartbench predict --method {cls.name} ...")
     torchrun = distributed.launched_by_torchrun()
-    if not isinstance(nproc, int) or nproc < 1:
-        raise CartbenchError(f"expected --nproc >= 1, got {nproc!r}")
-    if (nproc > 1 or torchrun) and not cls.data_parallel:
-        raise CartbenchError(f"method {cls.name!r} trains in one process only (its training "
-                             "loop does not average gradients over processes); drop --nproc")
-    if nproc > 1 and torchrun:
-        raise CartbenchError("--nproc starts its own processes; under torchrun leave it out "
-                             "(torchrun's --nproc-per-node sets the process count)")
-    if epochs is not None and (not isinstance(epochs, int) or epochs < 1):
-        raise CartbenchError(f"expected --epochs >= 1, got {epochs!r}")
-    check_device(device)
-    train_info = _info(train_path, "training")
-    val_info = None if val_path is None else _info(val_path, "validation")
-    if val_info is not None and val_info.K != train_info.K:
-        raise CartbenchError(f"{val_path}: K = {val_info.K}, but the training file has "
-                             f"K = {train_info.K}")
-    if val_info is not None:
-        refuse_cross_track(val_info.track, train_info.track, what=f"validation file {val_path}",
-                           against_what=f"training file {train_path}")
+    _check_request(cls, nproc, epochs, device, torchrun)
+    train_info, val_info = _data_infos(train_path, val_path)
     out = Path(out_dir)
     predictor = cls(config)
     predictor.device = device
@@ -223,60 +276,28 @@ def train(
         "seed": int(seed), "epochs": epochs, "train_fingerprint": train_info.fingerprint,
         "val_fingerprint": None if val_info is None else val_info.fingerprint,
     }
-    marker = out / "run.json"
-    resumed = None
-    if torchrun:
-        rank, _ = distributed.join_group(device)
-        if rank != 0:
-            distributed.barrier()  # process 0 prepares the folder first
-            try:
-                return _fit_secondary(cls, config, device, seed, resume, train_path, val_path,
-                                      out, train_info, val_info, epochs)
-            finally:
-                distributed.leave_group()
-    if marker.is_file():
-        if not resume:
-            raise CartbenchError(f"{out} already holds a training run; pass --resume to "
-                                 "continue it, or choose another --out folder")
+    if torchrun and distributed.join_group(device)[0] != 0:
+        distributed.barrier()  # process 0 prepares the folder first
         try:
-            old = json.loads(marker.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise CartbenchError(f"{marker}: unreadable ({exc})") from exc
-        diff = sorted(k for k in run_key if old.get(k) != run_key[k])
-        if diff:
-            raise CartbenchError(f"{out}: cannot resume, the run differs in {', '.join(diff)} "
-                                 f"(was {[old.get(k) for k in diff]}, now "
-                                 f"{[run_key[k] for k in diff]})")
-        final = out / "final"
-        if (final / "meta.json").is_file():
-            from cartbench.harness.checkpoints import read_checkpoint
-
-            if torchrun:
-                distributed.barrier()
-                distributed.leave_group()
-            return TrainResult(out, read_checkpoint(final), None, 0.0, already_done=True)
-        resumed = latest_checkpoint(out)
-        if resumed is not None:
-            predictor.load(resumed.state_dir)
-            _truncate_log(out / "log.csv", int(resumed.meta["step"]))
-        else:
-            (out / "log.csv").unlink(missing_ok=True)
-    else:
-        if out.exists() and any(out.iterdir()):
-            raise CartbenchError(f"{out}: expected a new or empty folder for a training run, "
-                                 "got one with other files")
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = out / f".run.json.tmp-{os.getpid()}"
-        tmp.write_text(json.dumps(run_key, indent=1, sort_keys=True))
-        os.replace(tmp, marker)
-    if torchrun:
-        distributed.barrier()
-    elif nproc > 1:
+            if (out / "final" / "meta.json").is_file():  # nothing left to train
+                return TrainResult(out, None, None, 0.0, already_done=True)
+            return _fit_secondary(cls, config, device, seed, resume, train_path, val_path,
+                                  out, train_info, val_info, epochs)
+        finally:
+            distributed.leave_group()
+    try:
+        resumed, done = _open_run_folder(out, run_key, resume, predictor)
+    finally:
+        if torchrun:
+            distributed.barrier()
+    if done:
+        if torchrun:
+            distributed.leave_group()
+        return TrainResult(out, read_checkpoint(out / "final"), None, 0.0, already_done=True)
+    if nproc > 1:
         distributed.spawn(nproc, _fit_in_group, cls, config, device, seed, resume,
                           str(train_path), None if val_path is None else str(val_path), str(out),
                           epochs, progress)
-        from cartbench.harness.checkpoints import read_checkpoint
-
         return TrainResult(out, read_checkpoint(out / "final"), resumed,
                            time.perf_counter() - t0)
     run = TrainRun(predictor, out, epochs=epochs, device=device, seed=seed,

@@ -8,7 +8,7 @@ Usage::
 
 Training: ``--steps`` optimiser steps of each stage at the recipe's batch size (after one
 warm-up step), from fresh weights; Art-Net twice, with its heads decoding only the commanded
-parts' points (as training does) and every point (as before). Inference: ``--samples``
+parts' points (as training does) and every point. Inference: ``--samples``
 clouds of the same file, one at a time, with the given weights (``--weights``, a ``cart.pt``)
 or fresh ones (fresh weights time the same arithmetic; only the TTSA step count matters).
 Prints medians. Timings depend on the machine and on what else runs on it; nothing here is
@@ -28,7 +28,6 @@ from baselines.cart.checkpoint import load_cart
 from baselines.cart.config import recipe
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
-from baselines.cart.ranges import JointRanges
 from cartbench.data import open_split
 from cartbench.data.torch_dataset import CartDataset, collate
 
@@ -58,8 +57,8 @@ def main() -> int:
     ds = CartDataset(args.data)
     bs = cfg.seg_train.batch_size
     batch = collate([ds[i] for i in range(min(bs, len(ds)))])
-    # Untrained networks time the same inference as trained ones; the ranges come from --data.
-    model = CartModel(cfg, ds.info.K, joint_ranges=JointRanges.from_split(args.data))
+    # Untrained networks time the same inference as trained ones.
+    model = CartModel(cfg, ds.info.K)
 
     seg_opt = torch.optim.Adam(model.segnet.parameters(), 1e-3)
 
@@ -77,7 +76,6 @@ def main() -> int:
 
     def art_step(heads_everywhere: bool = False):
         out = model.artnet(batch["points"], batch["command_target_node"],
-                           part if cfg.artnet.part_input else None,
                            where=None if heads_everywhere else where)
         t = art_loss(out, batch["points"], part, batch["command_mask"],
                      batch["command_joint_type"], batch["command_axis"], batch["command_pivot"],
@@ -94,20 +92,17 @@ def main() -> int:
         print(f"train {name}: {med * 1000:.0f} ms per step of {n} -> {n / med:.1f} samples/s")
 
     if args.weights:
-        model, _ = load_cart(args.weights, expected_K=ds.info.K)
+        model, _ = load_cart(args.weights)
     model.eval()
     with open_split(args.data) as f:
         samples = [f.sample(i) for i in range(min(args.samples, len(f)))]
-    t_cfg = model.cfg.ttsa
-    how = ("its state step alone" if t_cfg.method == "state"
-           else f"{t_cfg.method}, {t_cfg.steps} steps")
+    how = f"{model.cfg.ttsa.steps} steps"
     for label, ttsa in (("without TTSA", False), (f"with TTSA ({how})", True)):
         times = []
         for s in samples:
             t = time.perf_counter()
             model.predict(np.asarray(s.points), [(c.point_index, c.target_node)
-                                                 for c in s.commands], ttsa=ttsa,
-                          category=s.category)
+                                                 for c in s.commands], ttsa=ttsa)
             times.append(time.perf_counter() - t)
         print(f"infer {label}: {statistics.median(times) * 1000:.0f} ms per sample "
               f"(median of {len(times)})")

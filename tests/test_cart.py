@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,20 +13,15 @@ import torch.nn.functional as F
 from torch import nn
 
 from baselines.cart.artnet import ArtNet, ArtOutput
-from baselines.cart.checkpoint import load_cart, save_cart
+from baselines.cart.checkpoint import FORMAT, load_cart, save_cart
 from baselines.cart.clustering import cluster_parts
 from baselines.cart.config import CartConfig, ClusterConfig, recipe
 from baselines.cart.geometry import foot_on_axis, move_points, rodrigues, rotate_z
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss, seg_loss
-from baselines.cart.ranges import JointRanges
 from baselines.cart.segnet import SegNet, SegOutput
-from baselines.cart.ttsa import (
-    PartJoint,
-    adapt_motion,
-    adapt_motion_by_search,
-    adapt_motion_by_sign,
-)
+from baselines.cart.ttsa import PartJoint, adapt_motion, state_gap
+from cartbench.categories import CATEGORIES
 from cartbench.data.torch_dataset import CartDataset, collate
 from cartbench.errors import CartbenchError
 
@@ -58,36 +55,12 @@ def test_output_shapes():
     assert (out.proj_dist >= 0).all()
 
 
-def test_part_input_gives_per_command_features_that_read_the_mask():
-    torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({"artnet.part_input": True})
-    net = ArtNet(cfg.artnet, K=3).eval()
-    pts = torch.rand(2, 300, 3) - 0.5
-    mask = torch.zeros(2, 2, 300, dtype=torch.bool)
-    mask[:, 0, :100] = True
-    mask[:, 1, 150:] = True
-    with torch.no_grad():
-        feats = net.point_features(pts, mask)
-        out = net(pts, torch.tensor([[0, 2], [1, 1]]), mask)
-    assert feats.shape == (2, 2, 300, net.backbone.out_channels)
-    assert out.motion.shape == (2, 2, 300) and out.revolute_axis.shape == (2, 2, 300, 3)
-    # Same cloud, other part: other features.
-    assert not torch.allclose(feats[:, 0], feats[:, 1])
-    with pytest.raises(ValueError, match="expected part_mask"):
-        net(pts, torch.tensor([[0, 2], [1, 1]]))
-    # Checkpoints written before the option exist without the field: they mean False.
-    legacy = recipe("tiny").to_dict()
-    del legacy["artnet"]["part_input"]
-    assert CartConfig.from_dict(legacy).artnet.part_input is False
-
-
-@pytest.mark.parametrize("part_input", [False, True])
-def test_decoding_only_the_commanded_parts_matches_decoding_every_point(part_input):
+def test_decoding_only_the_commanded_parts_matches_decoding_every_point():
     """Training decodes only the points its loss reads: the same outputs there, zero elsewhere,
     and the same loss and gradients as decoding every point (two commands per cloud, one of
     them padding, on different parts)."""
     torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({"artnet.part_input": part_input})
+    cfg = recipe("tiny")
     net = ArtNet(cfg.artnet, K=3)
     pts = torch.rand(2, 300, 3) - 0.5
     part = torch.zeros(2, 2, 300, dtype=torch.bool)
@@ -103,7 +76,7 @@ def test_decoding_only_the_commanded_parts_matches_decoding_every_point(part_inp
     runs = []
     for w in (None, where):
         net.zero_grad()
-        out = net(pts, nodes, part if part_input else None, where=w)
+        out = net(pts, nodes, where=w)
         loss = art_loss(out, pts, part, command_mask, joint_type, axis, pivot, motion)
         loss["total"].backward()
         runs.append((out, loss, [p.grad.clone() for p in net.parameters()]))
@@ -117,65 +90,6 @@ def test_decoding_only_the_commanded_parts_matches_decoding_every_point(part_inp
         assert torch.allclose(l_full[k], l_sel[k], atol=1e-6), k
     for a, b in zip(g_full, g_sel, strict=True):
         assert torch.allclose(a, b, atol=1e-5)
-
-
-@pytest.mark.parametrize("option", ["artnet.part_input", "artnet.normal_input",
-                                    "segnet.normal_input"])
-def test_cart_model_with_an_input_option_predicts(tiny_split, option):
-    from cartbench.data import open_split
-
-    torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({option: True})
-    model = CartModel(cfg, K=3)
-    with open_split(tiny_split["test"]) as f:
-        s = f.sample(0)
-    ans = model.predict(s.points, [(s.commands[0].point_index, 2)], ttsa=True, ttsa_steps=2)
-    a = ans.commands[0]
-    assert a.axis.shape == (3,) and abs(np.linalg.norm(a.axis) - 1) < 1e-5
-    assert np.isfinite(a.motion) and len(a.ttsa_gaps) >= 1
-
-
-def test_predict_votes_the_motion_as_configured(tiny_split):
-    from cartbench.data import open_split
-
-    torch.manual_seed(0)
-    mean_model = CartModel(recipe("tiny"), K=3).eval()
-    median_model = CartModel(recipe("tiny").with_overrides({"vote.motion": "median"}), K=3)
-    median_model.segnet.load_state_dict(mean_model.segnet.state_dict())
-    median_model.artnet.load_state_dict(mean_model.artnet.state_dict())
-    median_model.eval()
-    with open_split(tiny_split["test"]) as f:
-        s = f.sample(0)
-    cmd = [(s.commands[0].point_index, 2)]
-    a_mean = mean_model.predict(s.points, cmd, ttsa=False).commands[0]
-    a_med = median_model.predict(s.points, cmd, ttsa=False).commands[0]
-    assert np.array_equal(a_mean.axis, a_med.axis)  # only the motion's vote differs
-    assert np.array_equal(a_mean.part_index, a_med.part_index)
-    assert a_mean.motion != pytest.approx(a_med.motion, abs=1e-6)
-
-
-def test_predict_passes_the_nearest_cluster_limit(tiny_split, monkeypatch, cart_default_without):
-    from baselines.cart.clustering import Clusters
-    from cartbench.data import open_split
-
-    seen = []
-    original = Clusters.part_of_point
-
-    def spy(self, points, index, fallback_k=64, nearest_max=None, command_thresholds=()):
-        seen.append((nearest_max, command_thresholds))
-        return original(self, points, index, fallback_k, nearest_max, command_thresholds)
-
-    monkeypatch.setattr(Clusters, "part_of_point", spy)
-    torch.manual_seed(0)
-    model = CartModel(recipe("tiny").with_overrides({"cluster.nearest_max": 0.07,
-                                                     "cluster.command_thresholds": [0.3]}),
-                      K=3).eval()
-    with open_split(tiny_split["test"]) as f:
-        s = f.sample(0)
-    model.predict(s.points, [(s.commands[0].point_index, 2)], ttsa=False)
-    assert seen == [(0.07, (0.3,))]
-    assert recipe("tiny").cluster.nearest_max is None
-    assert cart_default_without("cluster", "nearest_max").cluster.nearest_max is None
 
 
 def test_rodrigues_and_motion_conventions():
@@ -234,29 +148,24 @@ def _fit(module: nn.Module, loss_fn, steps: int, lr: float) -> tuple[dict, dict]
     return first, {k: float(v.detach()) for k, v in loss_fn().items()}
 
 
-@pytest.mark.parametrize("yaw_head", [False, True])
-def test_segnet_losses_fall_when_overfitting(batch, yaw_head):
+def test_segnet_losses_fall_when_overfitting(batch):
     torch.manual_seed(0)
-    net = SegNet(recipe("tiny").segnet, yaw_head=yaw_head)
+    net = SegNet(recipe("tiny").segnet)
     first, last = _fit(net, lambda: seg_loss(net(batch["points"]), batch["point_movable"],
-                                             batch["point_state"], batch["point_offset"],
-                                             batch["yaw"]), 30, 5e-3)
-    terms = ("total", "class", "state", "offset", "offset_dir") + (("yaw",) if yaw_head else ())
-    assert ("yaw" in last) == yaw_head
-    for k in terms:
+                                             batch["point_state"], batch["point_offset"]),
+                       30, 5e-3)
+    for k in ("total", "class", "state", "offset", "offset_dir"):
         assert last[k] < first[k], (k, first[k], last[k])
     assert last["total"] < 0.6 * first["total"]
 
 
-@pytest.mark.parametrize("part_input", [False, True])
-def test_artnet_losses_fall_when_overfitting(batch, part_input):
+def test_artnet_losses_fall_when_overfitting(batch):
     torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({"artnet.part_input": part_input})
-    net = ArtNet(cfg.artnet, K=3)
+    net = ArtNet(recipe("tiny").artnet, K=3)
     part = batch["point_part"].unsqueeze(1) == batch["command_part_id"].unsqueeze(-1)
 
     def loss():
-        out = net(batch["points"], batch["command_target_node"], part if part_input else None)
+        out = net(batch["points"], batch["command_target_node"])
         return art_loss(out, batch["points"], part, batch["command_mask"],
                         batch["command_joint_type"], batch["command_axis"],
                         batch["command_pivot"], batch["command_motion"])
@@ -295,53 +204,13 @@ def test_clustering_recovers_known_parts():
     # A command on a static point falls back to the nearest cluster.
     near_part2 = int(np.argmin(np.linalg.norm(points - centres[1], axis=1)[gt == 0])) + 180
     assert set(cl.part_of_point(points, near_part2).tolist()) <= set(np.nonzero(gt > 0)[0])
-    # With nearest_max, a cluster farther than that is not taken: the point's 64 nearest are.
-    gap = float(np.linalg.norm(points[gt > 0] - points[near_part2], axis=1).min())
-    own = np.sort(np.argsort(np.linalg.norm(points - points[near_part2], axis=1),
-                             kind="stable")[:64])
-    np.testing.assert_array_equal(cl.part_of_point(points, near_part2, nearest_max=gap / 2), own)
-    np.testing.assert_array_equal(cl.part_of_point(points, near_part2, nearest_max=gap),
-                                  cl.part_of_point(points, near_part2))
-    with pytest.raises(ValueError, match="cluster.nearest_max must be >= 0 or null"):
-        ClusterConfig(nearest_max=-0.1)
-
-
-def test_clustering_absorbs_small_fragments_near_a_kept_part():
-    rng = np.random.default_rng(1)
-    big_c, small_c = np.array([0.3, 0.0, 0.0]), np.array([-0.3, 0.0, 0.0])
-    big = big_c + rng.normal(scale=0.05, size=(60, 3))
-    small = small_c + rng.normal(scale=0.05, size=(40, 3))
-    near = np.array([[0.3, 0.3, 0.0]] * 6)  # shifted 0.04 D from the big part's centre
-    far = np.array([[0.0, 0.5, 0.5]] * 6)  # shifted far from every part
-    points = np.concatenate([big, small, near, far])
-    offset = np.concatenate([big_c - big, small_c - small,
-                             big_c + [0.0, 0.04, 0.0] - near, np.zeros((6, 3))])
-    state = np.zeros(len(points))
-    prob = np.full(len(points), 0.9)
-    plain = cluster_parts(points, prob, offset, state, radius=0.03, min_points=16)
-    assert plain.size.tolist() == [60, 40]
-    assert (plain.labels[100:] == 0).all()
-    cl = cluster_parts(points, prob, offset, state, radius=0.03, min_points=16,
-                       absorb_radius=0.05)
-    assert cl.size.tolist() == [66, 40]
-    assert (cl.labels[100:106] == 1).all() and (cl.labels[106:] == 0).all()
-    assert np.array_equal(cl.labels[:100], plain.labels[:100])
-    # Labels follow the sizes after absorbing: 25 fragment points make the small part bigger.
-    frag = np.array([[-0.3, 0.3, 0.0]] * 25)
-    pts2 = np.concatenate([big, small, frag])
-    off2 = np.concatenate([big_c - big, small_c - small, small_c + [0.0, 0.04, 0.0] - frag])
-    args = (pts2, np.full(len(pts2), 0.9), off2, np.zeros(len(pts2)))
-    assert cluster_parts(*args, radius=0.03, min_points=30).size.tolist() == [60, 40]
-    cl2 = cluster_parts(*args, radius=0.03, min_points=30, absorb_radius=0.05)
-    assert cl2.size.tolist() == [65, 60]
-    assert (cl2.labels[60:] == 1).all() and (cl2.labels[:60] == 2).all()
 
 
 def test_cluster_config_checks_its_values():
-    with pytest.raises(ValueError, match="absorb_radius must be >= 0"):
-        ClusterConfig(absorb_radius=-0.01)
-    with pytest.raises(ValueError, match="cluster.radius must be > 0"):
+    with pytest.raises(ValueError, match="cluster.radius must be a number > 0"):
         ClusterConfig(radius=0.0)
+    with pytest.raises(ValueError, match="cluster.min_points must be a whole number > 0"):
+        ClusterConfig(min_points=0)
 
 
 class _StateFromY(nn.Module):
@@ -356,41 +225,6 @@ class _StateFromY(nn.Module):
         return SegOutput(torch.zeros(1, n, 2), points[..., 1] + 0 * self.unused, points * 0)
 
 
-def test_ttsa_lowers_the_state_gap_on_a_fixed_case():
-    torch.manual_seed(0)
-    n = 40
-    pts = torch.zeros(n + 10, 3)
-    pts[:n, 0] = torch.linspace(0.5, 1.0, n)  # a door leaf along +x, hinge on the z axis
-    part = PartJoint(torch.arange(n), True, torch.tensor([0.0, 0.0, 1.0]), torch.zeros(3), 0.5)
-    head = nn.Sequential(nn.Linear(4, 8), nn.ReLU(), nn.Linear(8, 1))
-    with torch.no_grad():
-        head[2].bias.fill_(0.1)
-    feats = [torch.ones(n, 4)]
-    before = [p.detach().clone() for p in head.parameters()]
-    res = adapt_motion(_StateFromY(), head, pts, feats, [part], steps=40, lr=0.02)
-    # Mean y of the turned leaf is 0.75 sin(phi): the gap starts near 0.5 - 0.75 sin(phi0).
-    phi0 = float(head(feats[0]).mean().detach())
-    assert res.gaps[0] == pytest.approx(abs(0.5 - 0.75 * math.sin(phi0)), abs=1e-5)
-    assert min(res.gaps) < 0.25 * res.gaps[0]
-    assert res.gaps[res.best_step] == min(res.gaps)
-    assert 0.75 * math.sin(res.motion[0]) == pytest.approx(0.5, abs=0.25 * res.gaps[0])
-    for p, q in zip(head.parameters(), before, strict=True):  # the trained head is untouched
-        assert torch.equal(p, q)
-
-
-class _StateFromDistance(nn.Module):
-    """A stand-in Seg-Net whose per-point state is 0.2 + |y - 0.3|: lowest at y = 0.3."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.unused = nn.Parameter(torch.zeros(1))
-
-    def forward(self, points: torch.Tensor) -> SegOutput:
-        n = points.shape[1]
-        state = 0.2 + (points[..., 1] - 0.3).abs() + 0 * self.unused
-        return SegOutput(torch.zeros(1, n, 2), state, points * 0)
-
-
 def _leaf(n: int = 40) -> tuple[torch.Tensor, PartJoint]:
     pts = torch.zeros(n + 10, 3)
     pts[:n, 0] = torch.linspace(0.5, 1.0, n)  # a door leaf along +x, hinge on the z axis
@@ -398,113 +232,63 @@ def _leaf(n: int = 40) -> tuple[torch.Tensor, PartJoint]:
                           0.5)
 
 
-@pytest.mark.parametrize("adapt", [adapt_motion_by_sign, adapt_motion_by_search],
-                         ids=["sign", "search"])
-def test_step_ttsa_steps_by_its_step_size_and_settles_at_the_target(adapt):
+def test_ttsa_tunes_a_copy_of_the_motion_decoder_towards_the_commanded_state():
+    """Eq. (6) on a stand-in Seg-Net whose state is the point's y: the mean y of the turned
+    leaf is 0.75 sin(phi), so the commanded state 0.5 is reached at phi = asin(2/3)."""
+    torch.manual_seed(0)
     pts, part = _leaf()
-    # Mean y of the turned leaf is 0.75 sin(phi); the commanded state 0.5 is at asin(2/3).
-    res = adapt(_StateFromY(), pts, [part], [0.1], steps=10, rev_step_deg=2.0, pri_step=0.01)
-    # Ten steps of 2 degrees, each lowering the gap (asin(2/3) is 36 degrees away).
-    assert res.motion[0] == pytest.approx(0.1 + math.radians(20.0), abs=1e-6)
-    assert res.best_step == 10 and len(res.gaps) == 11
-    assert all(a > b for a, b in zip(res.gaps[:-1], res.gaps[1:], strict=True))
-    assert res.gaps[0] == pytest.approx(0.5 - 0.75 * math.sin(0.1), abs=1e-5)
-    for start in (0.1, 1.2):  # from either side of the target
-        res = adapt(_StateFromY(), pts, [part], [start], steps=40, rev_step_deg=2.0,
-                    pri_step=0.01)
-        assert res.motion[0] == pytest.approx(math.asin(2 / 3), abs=math.radians(0.2))
-        assert res.gaps[res.best_step] == min(res.gaps)
-    # A prismatic part steps by pri_step D: the slab slides along +y towards y = 0.5.
-    slab = PartJoint(torch.arange(40), False, torch.tensor([0.0, 1.0, 0.0]), torch.zeros(3), 0.5)
-    res = adapt(_StateFromY(), pts, [slab], [0.0], steps=10, rev_step_deg=2.0, pri_step=0.01)
-    assert res.motion[0] == pytest.approx(0.1, abs=1e-6)
+    head = nn.Sequential(nn.Linear(4, 8), nn.ReLU(), nn.Linear(8, 1))
+    with torch.no_grad():
+        head[2].bias.fill_(0.1)
+    feats = [torch.ones(40, 4)]
+    before = [p.detach().clone() for p in head.parameters()]
+    phi0 = float(head(feats[0]).mean().detach())
+    res = adapt_motion(_StateFromY(), head, pts, feats, [part], steps=40, lr=0.02)
+    assert len(res.gaps) == 40
+    assert res.gaps[0] == pytest.approx(abs(0.5 - 0.75 * math.sin(phi0)), abs=1e-5)
+    assert res.gaps[-1] < 0.25 * res.gaps[0]
+    # The re-predicted motion is the adapted decoder's, near the commanded state's.
+    assert 0.75 * math.sin(res.motion[0]) == pytest.approx(0.5, abs=0.25 * res.gaps[0])
+    for p, q in zip(head.parameters(), before, strict=True):  # the trained head is untouched
+        assert torch.equal(p, q)
+    # No steps: the decoder's own motion.
+    assert adapt_motion(_StateFromY(), head, pts, feats, [part], 0, 0.02).motion[0] == \
+        pytest.approx(phi0)
 
 
-def test_sign_ttsa_stops_in_the_gap_minimum_instead_of_passing_it():
-    pts, part = _leaf()
-    pts[:40, 0], pts[:40, 2] = 0.75, torch.linspace(0.0, 1.0, 40)  # an edge 0.75 from the hinge
-    part.target_state = 0.0  # never reached: the reading is lowest (0.2) at y = 0.3
-    res = adapt_motion_by_sign(_StateFromDistance(), pts, [part], [0.1], steps=40,
-                               rev_step_deg=5.0, pri_step=0.01)
-    assert res.motion[0] == pytest.approx(math.asin(0.3 / 0.75), abs=math.radians(0.3))
-    assert min(res.gaps) == pytest.approx(0.2, abs=0.005)
-
-
-class _StateInSteps(nn.Module):
-    """A stand-in Seg-Net whose per-point state is y rounded down to 0.05: flat in small
-    moves, as a voxelised reading is, so its gradient is zero everywhere."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.unused = nn.Parameter(torch.zeros(1))
-
-    def forward(self, points: torch.Tensor) -> SegOutput:
-        n = points.shape[1]
-        state = torch.floor(points[..., 1] / 0.05) * 0.05 + 0 * self.unused
-        return SegOutput(torch.zeros(1, n, 2), state, points * 0)
-
-
-def test_search_ttsa_moves_where_the_reading_has_no_gradient():
-    pts, part = _leaf()
-    # The stepped reading of the turned leaf is 0.5 once 0.75 sin(phi) >= 0.5 (and below
-    # 0.55): phi in [asin(2/3), asin(0.55/0.75)].
-    search = adapt_motion_by_search(_StateInSteps(), pts, [part], [0.1], steps=40,
-                                    rev_step_deg=2.0, pri_step=0.01)
-    assert min(search.gaps) < 0.05
-    mean_y = float(pts[:40, 0].mean()) * math.sin(search.motion[0])
-    assert 0.45 <= mean_y < 0.6
-    sign = adapt_motion_by_sign(_StateInSteps(), pts, [part], [0.1], steps=40,
-                                rev_step_deg=2.0, pri_step=0.01)
-    assert sign.motion[0] == pytest.approx(0.1)  # a zero gradient gives the sign steps nothing
-
-
-def test_search_ttsa_moves_each_part_on_its_own():
+def test_state_gap_is_the_mean_over_parts_of_each_parts_gap():
     pts, leaf = _leaf()
     pts[40:, 1] = torch.linspace(0.0, 0.2, 10)
     slab = PartJoint(torch.arange(40, 50), False, torch.tensor([0.0, 1.0, 0.0]), torch.zeros(3),
-                     0.6)  # mean y 0.1 now: 0.5 D along +y reaches the commanded 0.6
-    res = adapt_motion_by_search(_StateFromY(), pts, [leaf, slab], [0.1, 0.0], steps=60,
-                                 rev_step_deg=2.0, pri_step=0.05)
-    assert res.motion[0] == pytest.approx(math.asin(2 / 3), abs=math.radians(0.5))
-    assert res.motion[1] == pytest.approx(0.5, abs=0.01)
+                     0.6)
+    gap = state_gap(_StateFromY(), pts, [leaf, slab], [torch.tensor(0.0), torch.tensor(0.3)])
+    # The leaf unturned reads 0 (gap 0.5); the slab slid 0.3 along +y reads 0.4 (gap 0.2).
+    assert float(gap.detach()) == pytest.approx((0.5 + 0.2) / 2, abs=1e-6)
 
 
-def test_predict_dispatches_the_search_method(monkeypatch):
-    import baselines.cart.infer as infer
-
-    calls = []
-    real = infer.adapt_motion_by_search
-
-    def spy(*args, **kwargs):
-        calls.append(args[5:7])
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(infer, "adapt_motion_by_search", spy)
+def test_ttsa_with_a_real_segnet_moves_the_motion_and_keeps_the_weights():
     torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({"ttsa.method": "search", "ttsa.rev_step_deg": 3.0,
-                                         "ttsa.pri_step": 0.02})
-    model = CartModel(cfg, 3).eval()
-    model.predict((torch.rand(200, 3) - 0.5).numpy(), [(5, 2)], ttsa=True, ttsa_steps=2)
-    assert calls == [(3.0, 0.02)]
-
-
-@pytest.mark.parametrize("method", ["adam", "sign", "search"])
-def test_ttsa_with_a_real_segnet_keeps_its_weights(method):
-    torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({"ttsa.method": method})
-    model = CartModel(cfg, 3).eval()
+    model = CartModel(recipe("tiny"), 3).eval()
     pts = (torch.rand(200, 3) - 0.5).numpy()
-    w0 = {k: v.clone() for k, v in model.segnet.state_dict().items()}
-    ans = model.predict(pts, [(5, 2)], ttsa=True, ttsa_steps=3)
-    assert len(ans.commands[0].ttsa_gaps) == 4
-    assert ans.commands[0].motion_before_ttsa == pytest.approx(
-        model.predict(pts, [(5, 2)], ttsa=False).commands[0].motion)
-    for k, v in model.segnet.state_dict().items():
-        assert torch.equal(v, w0[k]), k
-    assert ans.point_part.shape == (200,) and ans.manipulated_points.shape == (200, 3)
+    seg0 = {k: v.clone() for k, v in model.segnet.state_dict().items()}
+    art0 = {k: v.clone() for k, v in model.artnet.state_dict().items()}
+    ans = model.predict(pts, [(5, 2)], ttsa=True, ttsa_steps=3, ttsa_lr=0.01)
+    plain = model.predict(pts, [(5, 2)], ttsa=False).commands[0]
     c = ans.commands[0]
+    assert len(c.ttsa_gaps) == 3
+    assert c.motion_before_ttsa == pytest.approx(plain.motion)
+    assert c.motion != pytest.approx(plain.motion, abs=1e-7)  # the gradient reached the decoder
+    np.testing.assert_array_equal(c.axis, plain.axis)  # TTSA changes the motion only
+    for k, v in model.segnet.state_dict().items():
+        assert torch.equal(v, seg0[k]), k
+    for k, v in model.artnet.state_dict().items():
+        assert torch.equal(v, art0[k]), k
+    assert ans.point_part.shape == (200,) and ans.manipulated_points.shape == (200, 3)
     assert c.joint_type in ("revolute", "prismatic") and np.linalg.norm(c.axis) == pytest.approx(1)
     assert 5 in c.part_index
+    # ttsa=False, or zero steps, is Art-Net's vote.
+    zero = model.predict(pts, [(5, 2)], ttsa=True, ttsa_steps=0).commands[0]
+    assert zero.motion == plain.motion and zero.ttsa_gaps == []
 
 
 def test_config_round_trip_and_overrides():
@@ -514,34 +298,31 @@ def test_config_round_trip_and_overrides():
     assert changed.ttsa.steps == 3 and changed.cluster.radius == 0.05
     with pytest.raises(CartbenchError, match="unknown Cart setting 'ttsa.stepz'"):
         cfg.with_overrides({"ttsa.stepz": 3})
-    assert (cfg.ttsa.method, cfg.ttsa.rev_step_deg, cfg.ttsa.pri_step) == ("state", 0.5, 0.01)
-    assert recipe("paper").ttsa.method == recipe("tiny").ttsa.method == "sign"
-    legacy = cfg.to_dict()
-    del legacy["ttsa"]["method"]  # a configuration stored before ttsa.method existed
-    del legacy["vote"]["state_weight_revolute"], legacy["vote"]["state_weight_prismatic"]
-    del legacy["vote"]["plane_state_weight"]
-    assert CartConfig.from_dict(legacy).ttsa.method == "adam"
-    del legacy["cluster"]["absorb_radius"]  # stored before cluster.absorb_radius existed
-    assert CartConfig.from_dict(legacy).cluster.absorb_radius == 0.0
-    with pytest.raises(CartbenchError, match="cluster.absorb_radius must be >= 0"):
-        cfg.with_overrides({"cluster.absorb_radius": -1.0})
-    with pytest.raises(CartbenchError,
-                       match="ttsa.method must be one of adam, sign, search, state, got 'sgd'"):
-        cfg.with_overrides({"ttsa.method": "sgd"})
-    with pytest.raises(CartbenchError, match="ttsa.rev_step_deg and ttsa.pri_step must be > 0"):
-        cfg.with_overrides({"ttsa.pri_step": 0.0})
+    with pytest.raises(CartbenchError, match="ttsa.steps must be a whole number >= 0"):
+        cfg.with_overrides({"ttsa.steps": -1})
+    with pytest.raises(CartbenchError, match="ttsa.lr must be a number > 0"):
+        cfg.with_overrides({"ttsa.lr": 0})
+    with pytest.raises(CartbenchError, match="unknown field.*canonical_yaw"):
+        CartConfig.from_dict({**cfg.to_dict(), "canonical_yaw": True})
     with pytest.raises(CartbenchError, match="unknown Cart recipe"):
         recipe("huge")
 
 
-def test_weights_round_trip_and_K_check(tmp_path):
+def test_cart_holds_no_category_names():
+    """Cart is one model for every category (Sec. 4): no category name in its code."""
+    folder = Path(__file__).resolve().parents[1] / "baselines" / "cart"
+    pattern = re.compile(r"\b(" + "|".join(CATEGORIES) + r")s?\b")
+    hits = [f"{p.name}:{n}: {line.strip()}" for p in sorted(folder.glob("*.py"))
+            for n, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
+    assert hits == []
+
+
+def test_weights_round_trip_and_an_older_format_is_refused(tmp_path):
     torch.manual_seed(0)
     model = CartModel(recipe("tiny"), 3).eval()
-    path = save_cart(tmp_path / "cart.pt", model, train_fingerprint="sha256:abc",
-                     num_points=300, train_log={"steps": 1})
-    loaded, meta = load_cart(path, expected_K=3)
-    assert meta["train_fingerprint"] == "sha256:abc" and meta["K"] == 3
-    assert meta["config"] == model.cfg.to_dict()
+    path = save_cart(tmp_path / "cart.pt", model, train_log={"steps": 1})
+    loaded, meta = load_cart(path)
+    assert meta["K"] == 3 and meta["config"] == model.cfg.to_dict()
     pts = torch.rand(1, 300, 3) - 0.5
     with torch.no_grad():
         a, b = model.segnet(pts), loaded.segnet(pts)
@@ -549,53 +330,29 @@ def test_weights_round_trip_and_K_check(tmp_path):
         x = model.artnet(pts, torch.tensor([[1]]))
         y = loaded.artnet(pts, torch.tensor([[1]]))
         assert torch.equal(x.motion, y.motion)
-    with pytest.raises(CartbenchError, match=r"trained for K = 3 .* data has K = 5"):
-        load_cart(path, expected_K=5)
+    old = torch.load(path, weights_only=True)
+    old.pop("format_version")
+    old["format"] = "cart-weights/1"
+    torch.save(old, tmp_path / "old.pt")
+    with pytest.raises(CartbenchError, match=r"old.pt: expected Cart weights of format "
+                                             r"'cart-weights' version 2, got 'cart-weights/1'"
+                                             r".*retrain"):
+        load_cart(tmp_path / "old.pt")
+    torch.save({**old, "format": FORMAT, "format_version": 1}, tmp_path / "v1.pt")
+    with pytest.raises(CartbenchError, match="version 1; .*retrain"):
+        load_cart(tmp_path / "v1.pt")
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(CartbenchError, match="bad.pt"):
         load_cart(tmp_path / "bad.pt")
 
 
-def test_all_part_commands_add_every_movable_part_with_the_contracts_motion(tiny_split):
-    from baselines.cart.train import AllPartCommands
-    from cartbench.data import open_split
-
-    ds = AllPartCommands(tiny_split["train"], seed=0, max_commands=6)
-    base = CartDataset(tiny_split["train"])
-    with open_split(tiny_split["train"]) as f:
-        K = f.info.K
-        grew = 0
-        for i in range(len(ds)):
-            item, plain, s = ds[i], base[i], f.sample(int(ds.rows[i]))
-            c0 = len(plain["command_point_index"])
-            ids = item["command_part_id"].tolist()
-            assert ids[:c0] == plain["command_part_id"].tolist()  # the data's commands first
-            assert len(set(ids)) == len(ids) <= 6
-            expect = {p.part_id for p in s.labels.parts
-                      if (s.labels.point_part == p.part_id).sum() >= 16}
-            assert set(ids) == expect | set(ids[:c0])
-            grew += len(ids) > c0
-            for j in range(c0, len(ids)):
-                p = s.labels.part(ids[j])
-                k = int(item["command_target_node"][j])
-                assert s.labels.point_part[int(item["command_point_index"][j])] == p.part_id
-                assert float(item["command_motion"][j]) == pytest.approx(
-                    (k / (K - 1) - p.state) * (p.q_open - p.q_closed), abs=1e-5)
-                np.testing.assert_allclose(item["command_axis"][j].numpy(), p.axis, atol=1e-6)
-        assert grew > 0  # cabinets and storage have several parts
-    # Seeded: two fresh datasets draw the same commands.
-    a, b = (AllPartCommands(tiny_split["train"], seed=0, max_commands=6)[0] for _ in range(2))
-    for key in ("command_point_index", "command_target_node", "command_motion"):
-        assert torch.equal(a[key], b[key]), key
-
-
-def test_train_cart_with_all_part_commands(tiny_split):
+def test_training_is_fixed_by_config_and_seed(tiny_split):
+    """Stages end after their steps, never on the clock: two runs give the same weights."""
     from baselines.cart.train import train_cart
 
-    cfg = recipe("tiny").with_overrides({"art_commands": "all_parts", "seg_train.steps": 3,
-                                         "art_train.steps": 3})
-    model, log = train_cart(tiny_split["train"], cfg)
-    assert log["artnet"]["steps"] == 3
-    assert model.joint_ranges == JointRanges.from_split(tiny_split["train"])
-    with pytest.raises(CartbenchError, match="art_commands must be"):
-        recipe("tiny").with_overrides({"art_commands": "some"})
+    cfg = recipe("tiny").with_overrides({"seg_train.steps": 4, "art_train.steps": 4})
+    (a, log), (b, _) = (train_cart(tiny_split["train"], cfg) for _ in range(2))
+    assert log["segnet"]["steps"] == 4 and log["artnet"]["steps"] == 4
+    for net in ("segnet", "artnet"):
+        wa, wb = getattr(a, net).state_dict(), getattr(b, net).state_dict()
+        assert all(torch.equal(wa[k], wb[k]) for k in wa), net

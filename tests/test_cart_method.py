@@ -12,7 +12,7 @@ import torch
 from cartbench.cli.main import main
 from cartbench.errors import CartbenchError
 from cartbench.predictions import open_predictions
-from cartbench.predictor import InputCommand, InputSample, create, get_method
+from cartbench.predictor import create, get_method
 
 QUICK = json.dumps({"seg_train.steps": 6, "art_train.steps": 6})
 
@@ -40,7 +40,8 @@ def test_train_writes_a_checkpoint_with_config_K_and_fingerprint(trained, tiny_s
     assert meta["method"] == "cart" and meta["K"] == 3
     model, wmeta = load_cart(trained / "final" / "state" / "cart.pt")
     with open_split(tiny_split["train"]) as f:
-        assert wmeta["train_fingerprint"] == f.info.fingerprint
+        assert meta["train_fingerprint"] == f.info.fingerprint
+        assert meta["track"] == f.info.track == "canonical"
     assert wmeta["config"]["recipe"] == "tiny" and wmeta["config"]["seg_train"]["steps"] == 6
     assert wmeta["train_log"]["artnet"]["steps"] == 6
     # The Seg-Net-stage checkpoint is there for --resume.
@@ -49,58 +50,21 @@ def test_train_writes_a_checkpoint_with_config_K_and_fingerprint(trained, tiny_s
     assert log[0].startswith("step,epoch,art_motion") and len(log) >= 3
 
 
-def test_a_stage_stopped_by_its_cap_is_reported(tiny_split, tmp_path):
-    from baselines.cart.method import StageCapWarning
-
-    capped = json.dumps({"seg_train.steps": 6, "art_train.steps": 6,
-                         "art_train.max_minutes": 1e-5})
-    with pytest.warns(StageCapWarning, match=r"Art-Net stopped at its 1e-05-minute wall-clock "
-                      r"cap after 1 of its 6 planned steps"):
-        rc = main(["train", "--method", "cart", "--data", str(tiny_split["train"]),
-                   "--out", str(tmp_path / "run"), "--set", "recipe=tiny",
-                   "--set", f"overrides={capped}", "--no-progress"])
-    assert rc == 0
-    # The final checkpoint says where training stopped: Seg-Net's 6 steps, then Art-Net's 1.
-    assert json.loads((tmp_path / "run" / "final" / "meta.json").read_text())["step"] == 7
-
-
-def test_a_run_within_its_caps_warns_nothing():
+def test_training_longer_than_the_budget_warns_and_changes_nothing():
     import warnings
 
     from baselines.cart.config import recipe
-    from baselines.cart.method import warn_capped_stages
+    from baselines.cart.method import TrainingTimeWarning, warn_if_slow
 
+    cfg = recipe("tiny").with_overrides({"warn_minutes": 1.0})
+    log = {"segnet": {"seconds": 40.0}, "artnet": {"seconds": 30.0}, "mask_seconds": 1.0}
+    with pytest.warns(TrainingTimeWarning, match=r"took 1\.2 min, more than the 'tiny' "
+                                                  r"recipe's budget of 1 min"):
+        warn_if_slow(cfg, log)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        warn_capped_stages(recipe("tiny"), {"segnet": {"steps": 6, "stopped_by_cap": False},
-                                            "artnet": {"steps": 6, "stopped_by_cap": False}})
-
-
-def test_log_csv_takes_art_nets_first_row_before_seg_nets_yaw(tiny_split, tmp_path,
-                                                             monkeypatch):
-    """With the front classifier training first, Art-Net's first row can reach log.csv before
-    Seg-Net's, whose yaw term must still have its column; the classifier's rows stay out."""
-    import baselines.cart.method as cart_method
-
-    real = cart_method.train_cart
-
-    def art_row_first(path, cfg, *, on_step, **kw):
-        on_step("quarter", 1, {"quarter": 1.3, "total": 1.3})
-        on_step("artnet", 1, {"total": 4.0, "type": 0.5})
-        on_step("segnet", 1, {"total": 2.0, "class": 0.3, "yaw": 0.7})
-        return real(path, cfg, **kw)
-
-    monkeypatch.setattr(cart_method, "train_cart", art_row_first)
-    overrides = json.dumps({"seg_train.steps": 2, "art_train.steps": 2, "canonical_yaw": True})
-    rc = main(["train", "--method", "cart", "--data", str(tiny_split["train"]), "--out",
-               str(tmp_path / "run"), "--set", "recipe=tiny", "--set", f"overrides={overrides}",
-               "--no-progress"])
-    assert rc == 0
-    header, *rows = (tmp_path / "run" / "log.csv").read_text().splitlines()
-    cols = header.split(",")
-    assert "seg_yaw" in cols and not any(c.startswith("quarter") for c in cols)
-    got = [dict(zip(cols, r.split(","), strict=True)) for r in rows]
-    assert [(r["art_total"], r["seg_yaw"]) for r in got] == [("4.0", ""), ("", "0.7")]
+        warn_if_slow(cfg.with_overrides({"warn_minutes": 2.0}), log)
+        warn_if_slow(cfg.with_overrides({"warn_minutes": 0.0}), log)  # 0: never
 
 
 def test_predict_with_and_without_ttsa(trained, tiny_split, tmp_path):
@@ -147,50 +111,35 @@ def test_cart_no_ttsa_runs_on_a_cart_checkpoint_without_ttsa(trained, tiny_split
 def test_resume_after_the_segnet_stage_skips_it_and_keeps_its_logs(tmp_path, tiny_split):
     from baselines.cart.checkpoint import load_cart
 
-    # With the front classifier, whose log is written with Seg-Net's.
-    quick = json.dumps(json.loads(QUICK) | {"canonical_yaw": True, "quarter_train.steps": 3,
-                                             "quarter_train.batch_size": 2})
     args = ["train", "--method", "cart", "--data", str(tiny_split["train"]), "--set",
-            "recipe=tiny", "--set", f"overrides={quick}", "--no-progress"]
+            "recipe=tiny", "--set", f"overrides={QUICK}", "--no-progress"]
     whole = tmp_path / "whole"
     assert main([*args, "--out", str(whole)]) == 0
-    _, whole_meta = load_cart(whole / "final" / "state" / "cart.pt")
+    whole_model, whole_meta = load_cart(whole / "final" / "state" / "cart.pt")
     run = tmp_path / "run"
     shutil.copytree(whole, run)
     shutil.rmtree(run / "final")
+    shutil.rmtree(run / "progress")
     (run / "checkpoints" / "latest.json").write_text(json.dumps({"name": "step-00000006"}))
     assert main([*args, "--out", str(run), "--resume"]) == 0
-    _, meta = load_cart(run / "final" / "state" / "cart.pt")
+    model, meta = load_cart(run / "final" / "state" / "cart.pt")
     log, whole_log = meta["train_log"], whole_meta["train_log"]
     assert log["segnet"].get("resumed") is True
     assert log["segnet"]["steps"] == whole_log["segnet"]["steps"] == 6
-    assert log["quarter"] == whole_log["quarter"] and log["quarter"]["steps"] == 3
     assert "resumed" not in whole_log["segnet"]
+    # Art-Net trained again from its start, on the same Seg-Net: the same weights.
+    for k, v in whole_model.artnet.state_dict().items():
+        assert torch.equal(v, model.artnet.state_dict()[k]), k
 
 
-def test_a_model_for_another_K_is_refused(trained):
+def test_a_device_move_keeps_the_trained_weights(trained):
     method = get_method("cart")()
     method.load(trained / "final" / "state")
-    pts = np.zeros((16, 3), np.float32)
-    sample = InputSample("s/0/000000", "cabinet", pts,
-                         (InputCommand(0, pts[0], 1, 0.25),), K=5, row=0, seed=0)
-    with pytest.raises(CartbenchError, match="K = 5 .* trained for K = 3"):
-        method.predict(sample)
-
-
-def test_the_checkpoint_keeps_its_joint_ranges_through_a_device_move(trained, tiny_split):
-    from baselines.cart.ranges import JointRanges
-
-    method = get_method("cart")()
-    method.load(trained / "final" / "state")
-    assert method.model.joint_ranges == JointRanges.from_split(tiny_split["train"])
+    before = {k: v.clone() for k, v in method.model.artnet.state_dict().items()}
     method.model.device = "another device"  # as a model loaded for another device would be
-    pts = np.zeros((16, 3), np.float32)
-    sample = InputSample("s/0/000000", "cabinet", pts,
-                         (InputCommand(0, pts[0], 1, 0.25),), K=3, row=0, seed=0)
-    moved = method._ready_model(sample)
-    assert moved.device == method.device
-    assert moved.joint_ranges == JointRanges.from_split(tiny_split["train"])
+    moved = method._ready_model()
+    assert moved.device == method.device and not moved.artnet.training
+    assert all(torch.equal(before[k], v) for k, v in moved.artnet.state_dict().items())
 
 
 def test_state_difference_shares_carts_segnet_and_refuses_another_recipes(trained, tiny_split,
@@ -231,28 +180,7 @@ def test_predict_time_overrides_change_inference_settings_only(trained, tiny_spl
     assert (labels[0.005] > 0).sum() < (labels[0.5] > 0).sum()
     assert (labels[0.5].max(axis=1) <= 1).all()
     with pytest.raises(CartbenchError,
-                       match=r"only cluster\.\*, vote\.\*, yaw_refine\.\*, ttsa\.\* settings "
-                             "can change"):
+                       match=r"only cluster\.\*, ttsa\.\* settings can change"):
         predict("cart-no-ttsa", tiny_split["test_public"], tmp_path / "bad.h5",
                 checkpoint=trained, config={"overrides": {"artnet.head_width": 7}},
                 progress=False)
-
-
-def test_a_device_move_keeps_the_trained_front_classifier():
-    from baselines.cart.config import recipe
-    from baselines.cart.infer import CartModel
-
-    torch.manual_seed(0)
-    method = get_method("cart")()
-    method.model = CartModel(recipe("default"), K=3)
-    assert method.model.quarter is not None
-    before = {k: v.clone() for k, v in method.model.quarter.state_dict().items()}
-    method.model.device = "another device"  # as a model loaded for another device would be
-    pts = np.zeros((16, 3), np.float32)
-    sample = InputSample("s/0/000000", "cabinet", pts,
-                         (InputCommand(0, pts[0], 1, 0.25),), K=3, row=0, seed=0)
-    moved = method._ready_model(sample)
-    after = moved.quarter.state_dict()
-    assert before.keys() == after.keys()
-    assert all(torch.equal(before[k], after[k]) for k in before)
-    assert not moved.quarter.training

@@ -21,16 +21,10 @@ class _Stop(Exception):
 
 
 def _cfg(**extra):
-    # SeededReads datasets on both stages, so their draws must resume too; the default
-    # recipe's canonical_yaw and front classifier, so the yaw head, the canonicalising jitter
-    # and the classifier's stage resume as well.
+    # The yaw augmentation draws from the stages' generators, so their draws must resume too.
     return recipe("tiny").with_overrides({"seg_train.steps": 7, "art_train.steps": 7,
                                           "seg_train.batch_size": 3, "art_train.batch_size": 3,
-                                          "seg_articulation_prob": 0.5, "canonical_yaw": True,
-                                          "quarter_train.steps": 5,
-                                          "quarter_train.batch_size": 3, "quarter.points": 64,
-                                          "yaw_refine.method": "quarter",
-                                          "art_commands": "all_parts", **extra})
+                                          "yaw_augment_deg": 180.0, **extra})
 
 
 def _stop_at(stage: str, at: int):
@@ -41,8 +35,8 @@ def _stop_at(stage: str, at: int):
 
 
 def _weights(model):
-    nets = {"seg": model.segnet, "art": model.artnet, "quarter": model.quarter}
-    return {f"{name}.{k}": v for name, net in nets.items() if net is not None
+    nets = {"seg": model.segnet, "art": model.artnet}
+    return {f"{name}.{k}": v for name, net in nets.items()
             for k, v in net.state_dict().items()}
 
 
@@ -69,20 +63,13 @@ def test_batch_stream_is_the_data_loaders_order_and_skips_reading(tiny_split):
     assert [next(later)["index"] for _ in range(3)] == want[3:]
 
 
-def test_sequential_run_interrupted_in_each_stage_resumes_to_the_same_weights(tiny_split,
-                                                                             tmp_path):
+def test_run_interrupted_in_each_stage_resumes_to_the_same_weights(tiny_split, tmp_path):
     cfg = _cfg()
     whole, whole_log = train_cart(tiny_split["train"], cfg)
     folder = tmp_path / "progress"
     with pytest.raises(_Stop):
         train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2,
-                   on_step=_stop_at("quarter", 3))
-    assert StageProgress.in_folder(folder, "quarter", cfg.to_dict()).load()["step"] == 2
-    assert not (folder / "segnet.pt").exists()
-    with pytest.raises(_Stop):
-        train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2,
                    on_step=_stop_at("segnet", 5))
-    assert StageProgress.in_folder(folder, "quarter", cfg.to_dict()).load()["finished"]
     saved = StageProgress.in_folder(folder, "segnet", cfg.to_dict()).load()
     assert saved["step"] == 4 and not saved["finished"]
     assert not (folder / "artnet.pt").exists()
@@ -94,38 +81,13 @@ def test_sequential_run_interrupted_in_each_stage_resumes_to_the_same_weights(ti
     resumed, log = train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2,
                               on_step=lambda st, k, v: seen.append((st, k)))
     _assert_same(resumed, whole)
-    # The finished classifier and Seg-Net and Art-Net's first saved steps replay their
-    # history first.
-    assert seen[:3] == [("quarter", 1), ("segnet", 1), ("artnet", 1)]
+    # The finished Seg-Net and Art-Net's first saved steps replay their history first.
+    assert seen[:2] == [("segnet", 1), ("artnet", 1)]
     assert [k for st, k in seen if st == "artnet"] == [1, 3, 4, 5, 6, 7]
-    assert log["quarter"]["steps"] == 5 and log["quarter"]["samples"] == 15
-    assert log["quarter"]["history"] == whole_log["quarter"]["history"]
     for stage in ("segnet", "artnet"):
         assert log[stage]["steps"] == 7 and log[stage]["samples"] == 21
         assert log[stage]["last_losses"] == whole_log[stage]["last_losses"]
         assert log[stage]["history"] == whole_log[stage]["history"]
-
-
-def test_concurrent_run_interrupted_resumes_both_stages_to_the_same_weights(tiny_split,
-                                                                           tmp_path):
-    # the default recipe's schedule and Art-Net input (normals, re-estimated after a resume)
-    cfg = _cfg(stage_schedule="concurrent", **{"artnet.normal_input": True})
-    whole, _ = train_cart(tiny_split["train"], cfg)
-    folder = tmp_path / "progress"
-    # The parent stops when Art-Net's step 4 reaches it, and terminates the Art-Net child.
-    with pytest.raises(_Stop):
-        train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2,
-                   on_step=_stop_at("artnet", 4))
-    art = StageProgress.in_folder(folder, "artnet", cfg.to_dict()).load()
-    assert art is not None and art["step"] >= 2  # saved by the child before it sent step 3
-    seen = []
-    resumed, log = train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2,
-                              on_step=lambda st, k, v: seen.append((st, k)))
-    _assert_same(resumed, whole)
-    assert log["artnet"]["steps"] == 7
-    art_steps = [k for st, k in seen if st == "artnet"]
-    assert art_steps[0] == 1 and 2 not in art_steps  # replayed history, then on from the save
-    assert art_steps[-1] == 7 or art["finished"]
 
 
 def test_progress_of_another_configuration_or_a_broken_file_is_refused(tiny_split, tmp_path):
@@ -133,8 +95,7 @@ def test_progress_of_another_configuration_or_a_broken_file_is_refused(tiny_spli
     folder = tmp_path / "progress"
     train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2)
     other = cfg.with_overrides({"seg_train.lr": 1e-2})
-    # The front classifier's stage comes first, and its save is checked first.
-    with pytest.raises(CartbenchError, match=r"quarter\.pt.*another configuration.*seg_train"):
+    with pytest.raises(CartbenchError, match=r"segnet\.pt.*another configuration.*seg_train"):
         train_cart(tiny_split["train"], other, progress_dir=folder)
     (folder / "segnet.pt").write_bytes(b"not a torch file")
     with pytest.raises(CartbenchError, match=r"cannot read Cart training progress .*segnet\.pt"):
@@ -179,20 +140,3 @@ def test_cli_resume_after_an_interruption_in_art_net_matches_an_uninterrupted_ru
         return lines[0], sorted(line.rsplit(",", 1)[0] for line in lines[1:])  # not seconds
 
     assert rows("cut") == rows("whole")
-
-
-def test_a_resumed_stage_counts_earlier_sessions_against_its_wall_clock_cap(tiny_split,
-                                                                           tmp_path):
-    cfg = _cfg(**{"seg_train.max_minutes": 100.0})
-    folder = tmp_path / "progress"
-    with pytest.raises(_Stop):
-        train_cart(tiny_split["train"], cfg, progress_dir=folder, progress_every=2,
-                   on_step=_stop_at("segnet", 3))
-    progress = StageProgress.in_folder(folder, "segnet", cfg.to_dict())
-    state = progress.load()
-    state["seconds"] = 100.0 * 60  # as if the earlier session had used the whole cap
-    progress.save({k: v for k, v in state.items() if k not in ("format", "stage", "config")})
-    _, log = train_cart(tiny_split["train"], cfg, progress_dir=folder)
-    assert log["segnet"]["stopped_by_cap"] and log["segnet"]["steps"] == 2
-    assert log["segnet"]["seconds"] >= 100 * 60
-    assert log["artnet"]["steps"] == 7 and not log["artnet"]["stopped_by_cap"]

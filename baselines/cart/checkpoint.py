@@ -1,10 +1,12 @@
-"""Cart's learned state as one file, ``cart.pt``: both networks plus what produced them.
+"""Cart's learned state as one file, ``cart.pt``, inside a harness checkpoint's ``state/``.
 
-Contents (a ``torch.save`` dict): ``format`` ``"cart-weights/1"``, ``config`` (the full
-:class:`CartConfig` as a dict), ``K``, ``num_points``, ``train_fingerprint`` (the training
-split's fingerprint), ``train_log``, ``joint_ranges`` (``ranges.py``; absent in files that
-predate it) and the two ``state_dict``s. :func:`load_cart` refuses a
-file of another format and, given ``expected_K``, a model trained for a different K.
+The harness checkpoint around it (:mod:`cartbench.harness.checkpoints`) records the method, K,
+the track and the training split's fingerprint, and refuses a checkpoint of another K or track;
+this file holds what only Cart reads. Contents (a ``torch.save`` dict): ``format``
+``"cart-weights"``, ``format_version`` (:data:`FORMAT_VERSION`), ``config`` (the full
+:class:`CartConfig` as a dict), ``K``, ``train_log`` and the two networks' ``state_dict``s
+(``segnet``, ``artnet``). A file of another format or version is refused with a message to
+retrain: nothing converts an older file.
 """
 
 from __future__ import annotations
@@ -17,70 +19,53 @@ import torch
 
 from baselines.cart.config import CartConfig
 from baselines.cart.infer import CartModel
-from baselines.cart.ranges import JointRanges
 from cartbench.errors import CartbenchError
 
-FORMAT = "cart-weights/1"
+FORMAT = "cart-weights"
+#: Version 2: the networks of Sec. 4 alone (no yaw head, front classifier or joint ranges).
+FORMAT_VERSION = 2
 FILENAME = "cart.pt"
 
 
-def save_cart(path: str | os.PathLike, model: CartModel, *, train_fingerprint: str,
-              num_points: int, train_log: dict | None = None) -> Path:
+def save_cart(path: str | os.PathLike, model: CartModel, *, train_log: dict | None = None
+              ) -> Path:
     path = Path(path)
     torch.save({
-        "format": FORMAT, "config": model.cfg.to_dict(), "K": model.K,
-        "num_points": int(num_points), "train_fingerprint": str(train_fingerprint),
-        "train_log": train_log or {},
-        **({} if model.joint_ranges is None else {"joint_ranges": model.joint_ranges.to_dict()}),
+        "format": FORMAT, "format_version": FORMAT_VERSION, "config": model.cfg.to_dict(),
+        "K": model.K, "train_log": train_log or {},
         "segnet": model.segnet.state_dict(), "artnet": model.artnet.state_dict(),
-        **({} if model.quarter is None else {"quarter": model.quarter.state_dict()}),
     }, path)
     return path
 
 
 def read_weights(path: str | os.PathLike, device: str = "cpu") -> dict:
-    """The raw ``cart.pt`` dict at ``path``; refuses a file that is not one."""
+    """The raw ``cart.pt`` dict at ``path``; refuses a file that is not one of this version."""
     path = Path(path)
     try:
         blob = torch.load(path, map_location=device, weights_only=True)
     except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
         raise CartbenchError(f"cannot read Cart weights {path}: {exc}") from exc
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
-        raise CartbenchError(f"{path}: expected Cart weights of format {FORMAT!r}, got {got!r}")
+    got = (blob.get("format"), blob.get("format_version")) if isinstance(blob, dict) else None
+    if got != (FORMAT, FORMAT_VERSION):
+        shown = (f"{got[0]!r} version {got[1]!r}" if got is not None
+                 else f"a {type(blob).__name__}")
+        raise CartbenchError(
+            f"{path}: expected Cart weights of format {FORMAT!r} version {FORMAT_VERSION}, got "
+            f"{shown}; this file was written by another version of Cart: retrain it "
+            f"(cartbench train --method cart ...)")
     return blob
 
 
-def load_cart(path: str | os.PathLike, *, expected_K: int | None = None, device: str = "cpu"
-              ) -> tuple[CartModel, dict]:
+def load_cart(path: str | os.PathLike, device: str = "cpu") -> tuple[CartModel, dict]:
     """The model and the file's metadata (everything but the weights)."""
     path = Path(path)
     blob = read_weights(path, device)
-    K = int(blob["K"])
-    if expected_K is not None and int(expected_K) != K:
-        raise CartbenchError(
-            f"{path}: this Cart model was trained for K = {K} state nodes, but the data has "
-            f"K = {int(expected_K)}; train a model on data with K = {int(expected_K)}")
-    ranges = blob.get("joint_ranges")
-    try:
-        ranges = None if ranges is None else JointRanges.from_dict(ranges)
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise CartbenchError(f"{path}: expected 'joint_ranges' as {{'by_category': {{...}}, "
-                             f"'overall': {{...}}}} of positive floats, got {ranges!r} "
-                             f"({exc})") from exc
-    model = CartModel(CartConfig.from_dict(blob["config"]), K, device=device,
-                      joint_ranges=ranges)
+    model = CartModel(CartConfig.from_dict(blob["config"]), int(blob["K"]), device=device)
     try:
         model.segnet.load_state_dict(blob["segnet"])
         model.artnet.load_state_dict(blob["artnet"])
-        if model.quarter is not None:
-            if "quarter" not in blob:
-                raise CartbenchError(f"{path}: the configuration has a front classifier "
-                                     "(quarter_train.steps > 0) but the file has no "
-                                     "'quarter' weights")
-            model.quarter.load_state_dict(blob["quarter"])
     except RuntimeError as exc:
         raise CartbenchError(f"{path}: weights do not fit the stored configuration: {exc}") from exc
     model.eval()
-    meta = {k: v for k, v in blob.items() if k not in ("segnet", "artnet", "quarter")}
+    meta = {k: v for k, v in blob.items() if k not in ("segnet", "artnet")}
     return model, meta

@@ -4,26 +4,20 @@ Both train the same way (:func:`baselines.cart.train.train_cart`) and read the s
 file (``state/cart.pt``, :mod:`baselines.cart.checkpoint`); they differ only in the default of
 the ``ttsa`` setting. Settings (``--set KEY=VALUE``):
 
-- ``recipe``: ``"default"`` (2-core CPU, <= 30 min on the default preset), ``"paper"`` (GPU
+- ``recipe``: ``"default"`` (2-core CPU, about 30 min on the default preset), ``"paper"`` (GPU
   scale, ``--device cuda``) or ``"tiny"`` (smoke tests);
 - ``overrides``: dotted :class:`~baselines.cart.config.CartConfig` overrides, e.g.
   ``{"seg_train.steps": 200, "cluster.radius": 0.04}``; with a checkpoint (``predict``) only
-  the inference-time ``cluster.*``, ``vote.*``, ``yaw_refine.*`` and ``ttsa.*`` may differ from
-  the checkpoint's;
-- ``ttsa``: adapt the motion at test time (TTSA's state step, then the moved-cloud steps of
-  ``ttsa.method`` unless it is ``"state"``; false: Art-Net's voted motion alone);
-  ``ttsa_steps``, ``ttsa_lr``: None = the recipe's values (``ttsa_lr`` is Adam's, for
-  ``ttsa.method = "adam"``); the method and the steps' sizes are ``overrides``
-  ``ttsa.method``, ``ttsa.rev_step_deg``, ``ttsa.pri_step``;
+  the inference-time ``cluster.*`` and ``ttsa.*`` may differ from the checkpoint's;
+- ``ttsa``: adapt the motion at test time (Eq. 6; false: Art-Net's voted motion alone);
+  ``ttsa_steps``, ``ttsa_lr``: None = the recipe's ``ttsa.steps`` and ``ttsa.lr``;
 - ``progress_every``: optimiser steps between two saves of a training stage's state.
 
-``--epochs E`` sets both stages to ``E`` passes over the training file (their wall-clock caps
-stay). Each stage saves its state every ``progress_every`` steps (default 200) in
-``OUT/progress/`` (progress.py), and
+``--epochs E`` sets both stages to ``E`` passes over the training file. Each stage saves its
+state every ``progress_every`` steps (default 200) in ``OUT/progress/`` (progress.py), and
 training saves a checkpoint once Seg-Net is trained; ``--resume`` after an interruption goes
-on from the last saved state of each stage: Seg-Net from its checkpoint or its progress file,
-Art-Net from its progress file (from its start when it has none). The loss rows of the steps
-restored are written to ``log.csv`` again, with the time of the resume in ``seconds``.
+on from the last saved state of each stage. Training that takes longer than the recipe's
+``warn_minutes`` warns (:class:`TrainingTimeWarning`); nothing stops on the clock.
 """
 
 from __future__ import annotations
@@ -53,35 +47,29 @@ _LOG_EVERY = HISTORY_EVERY
 PROGRESS_FOLDER = "progress"
 
 
-class StageCapWarning(UserWarning):
-    """A training stage stopped at its wall-clock cap before its planned steps."""
+class TrainingTimeWarning(UserWarning):
+    """Training took longer than the recipe's ``warn_minutes``."""
 
 
-def warn_capped_stages(cfg: CartConfig, log: dict) -> None:
-    """Warn, per stage of the training ``log`` that its wall-clock cap stopped, how many of
-    its planned steps it trained: on a slower machine a capped recipe trains fewer steps, and
-    its results fall short of those measured (README.md)."""
-    for key, name, stage in (("quarter", "The front classifier", cfg.quarter_train),
-                             ("segnet", "Seg-Net", cfg.seg_train),
-                             ("artnet", "Art-Net", cfg.art_train)):
-        entry = log.get(key) or {}
-        if entry.get("stopped_by_cap"):
-            warnings.warn(
-                f"cart: {name} stopped at its {stage.max_minutes:g}-minute wall-clock cap after "
-                f"{entry['steps']} of its {stage.steps} planned steps; this machine trains "
-                "fewer steps than the recipe plans, and results fall short of those in "
-                "baselines/cart/README.md", StageCapWarning, stacklevel=3)
+def warn_if_slow(cfg: CartConfig, log: dict) -> None:
+    """Warn when the stages of the training ``log`` took longer than ``cfg.warn_minutes``."""
+    seconds = sum(float((log.get(k) or {}).get("seconds", 0.0)) for k in ("segnet", "artnet"))
+    seconds += float(log.get("mask_seconds", 0.0))
+    if cfg.warn_minutes > 0 and seconds > 60.0 * cfg.warn_minutes:
+        warnings.warn(
+            f"cart: training took {seconds / 60:.1f} min, more than the {cfg.recipe!r} "
+            f"recipe's budget of {cfg.warn_minutes:g} min on this machine; the weights are "
+            "the same as on a faster one", TrainingTimeWarning, stacklevel=3)
 
 
 #: Settings a loaded checkpoint may change: they act only at inference.
-INFERENCE_PREFIXES = ("cluster.", "vote.", "yaw_refine.", "ttsa.")
+INFERENCE_PREFIXES = ("cluster.", "ttsa.")
 
 
 def inference_overrides(cfg: CartConfig, overrides: dict, where: str) -> CartConfig:
     """``cfg`` (a checkpoint's) with the inference-time ``overrides`` (``cluster.*``,
-    ``vote.*``, ``yaw_refine.*``, ``ttsa.*``) applied. Any other override must agree with the
-    checkpoint (the networks and their training are fixed by it; the training run's own
-    overrides are passed back here)."""
+    ``ttsa.*``) applied. Any other override must agree with the checkpoint (the networks and
+    their training are fixed by it; the training run's own overrides are passed back here)."""
     live = {k: v for k, v in overrides.items() if k.startswith(INFERENCE_PREFIXES)}
     allowed = ", ".join(p + "*" for p in INFERENCE_PREFIXES)
     for key, value in overrides.items():
@@ -131,15 +119,11 @@ class CartMethod(Predictor):
             raise CartbenchError(f"method {self.name!r}: expected progress_every as a whole "
                                  f"number of steps >= 1, got {every!r}")
         seg_steps = cfg.seg_train.steps
-        # Every row names every column: with the front classifier first, Art-Net's first row
-        # can reach log.csv before Seg-Net's, and the columns are fixed by the first row.
-        seg_keys = _SEG_KEYS + (("yaw",) if cfg.canonical_yaw else ())
-        empty = {f"seg_{k}": None for k in seg_keys} | {f"art_{k}": None for k in _ART_KEYS}
+        empty = {f"seg_{k}": None for k in _SEG_KEYS} | {f"art_{k}": None for k in _ART_KEYS}
 
         def on_step(stage: str, step: int, values: dict[str, float]) -> None:
-            # log.csv numbers Seg-Net's steps, then Art-Net's; the front classifier's short
-            # stage is in the training log's "quarter" entry instead.
-            if stage == "quarter" or (step % _LOG_EVERY and step != 1):
+            # log.csv numbers Seg-Net's steps, then Art-Net's.
+            if step % _LOG_EVERY and step != 1:
                 return
             prefix = "seg_" if stage == "segnet" else "art_"
             glob = step if stage == "segnet" else seg_steps + step
@@ -147,27 +131,21 @@ class CartMethod(Predictor):
 
         def after_segnet(model: CartModel, logs: dict) -> None:
             self.model, self._segnet_done = model, True
-            self.meta = {"train_fingerprint": run.train_info.fingerprint,
-                         "num_points": int(run.train_info.num_points),
-                         "train_log": dict(logs)}
+            self.meta = {"train_log": dict(logs)}
             run.checkpoint(seg_steps, 0)
 
         resume_model = self.model if self._segnet_done else None
-        # A run resumed after its Seg-Net checkpoint keeps that checkpoint's stage logs.
+        # A run resumed after its Seg-Net checkpoint keeps that checkpoint's stage log.
         earlier = dict(self.meta.get("train_log", {})) if resume_model is not None else {}
         model, log = train_cart(train_path, cfg, device=run.device, on_step=on_step,
                                 model=resume_model, after_segnet=after_segnet,
                                 progress_dir=Path(run.out_dir) / PROGRESS_FOLDER,
                                 progress_every=every)
         if log["segnet"].get("resumed") and isinstance(earlier.get("segnet"), dict):
-            log = ({"quarter": earlier["quarter"]} if "quarter" in earlier else {}) | log
             log["segnet"] = earlier["segnet"] | {"resumed": True}
         self.model = model
-        self.meta = {"train_fingerprint": run.train_info.fingerprint,
-                     "num_points": int(run.train_info.num_points), "train_log": log}
-        warn_capped_stages(cfg, log)
-        # log.csv numbers Art-Net's steps after Seg-Net's planned ones; a capped stage ends
-        # at the steps it reached, not at the planned count.
+        self.meta = {"train_log": log}
+        warn_if_slow(cfg, log)
         run.step = seg_steps + int(log["artnet"]["steps"])
         run.epoch = run.epochs or 1
 
@@ -177,9 +155,7 @@ class CartMethod(Predictor):
         log = dict(self.meta.get("train_log", {}))
         log["segnet_done"] = self._segnet_done
         log["artnet_done"] = "artnet" in log
-        save_cart(Path(path) / FILENAME, self.model,
-                  train_fingerprint=self.meta.get("train_fingerprint", ""),
-                  num_points=self.meta.get("num_points", 0), train_log=log)
+        save_cart(Path(path) / FILENAME, self.model, train_log=log)
 
     def load(self, path: Path) -> None:
         file = Path(path) / FILENAME
@@ -192,29 +168,19 @@ class CartMethod(Predictor):
         self._segnet_done = bool(self.meta.get("train_log", {}).get("segnet_done", True))
 
     # ---- prediction -------------------------------------------------------------------------
-    def _ready_model(self, sample: InputSample) -> CartModel:
+    def _ready_model(self) -> CartModel:
         if self.model is None:
             raise CartbenchError(f"method {self.name!r}: no weights loaded; give --checkpoint")
-        if int(sample.K) != self.model.K:
-            raise CartbenchError(
-                f"sample {sample.sample_id!r}: the data has K = {sample.K} state nodes, but this "
-                f"Cart model was trained for K = {self.model.K}; train one on K = {sample.K} data")
         if self.model.device != self.device:
-            moved = CartModel(self.model.cfg, self.model.K, self.model.segnet.to(self.device),
-                              self.model.artnet.to(self.device), device=self.device,
-                              joint_ranges=self.model.joint_ranges)
-            if self.model.quarter is not None:  # the trained front classifier, not a new one
-                moved.quarter = self.model.quarter.to(self.device)
-            self.model = moved.eval()
+            self.model = self.model.to(self.device)
         return self.model
 
     def predict(self, sample: InputSample) -> SamplePredictionOut:
-        model = self._ready_model(sample)
+        model = self._ready_model()
         torch.manual_seed(int(sample.seed))
         commands = [(c.point_index, c.target_node) for c in sample.commands]
         ans = model.predict(sample.points, commands, ttsa=bool(self.config["ttsa"]),
-                            ttsa_steps=self.config["ttsa_steps"], ttsa_lr=self.config["ttsa_lr"],
-                            category=sample.category)
+                            ttsa_steps=self.config["ttsa_steps"], ttsa_lr=self.config["ttsa_lr"])
         answers = [CommandPrediction(a.joint_type, a.axis, a.pivot, a.motion)
                    for a in ans.commands]
         return SamplePredictionOut(np.asarray(ans.point_part, np.int16), answers,

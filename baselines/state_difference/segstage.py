@@ -58,8 +58,7 @@ def segment(segnet: SegNet, points: np.ndarray, cluster: ClusterConfig,
     res = []
     for i in range(len(points)):
         pts = np.asarray(points[i], np.float64)
-        cl = cluster_parts(pts, prob[i], off[i], st[i], cluster.radius, cluster.min_points,
-                           cluster.absorb_radius)
+        cl = cluster_parts(pts, prob[i], off[i], st[i], cluster.radius, cluster.min_points)
         res.append(Segmented(cl, prob[i]))
     return res
 
@@ -67,8 +66,7 @@ def segment(segnet: SegNet, points: np.ndarray, cluster: ClusterConfig,
 def load_segnet_weights(path: str | Path, expected: SegNetConfig | None = None) -> dict:
     """The Seg-Net state dict of a checkpoint (or training folder) of one of these baselines
     or of ``cart`` / ``cart-no-ttsa`` (their ``cart.pt``; a Cart run checkpointed after its
-    Seg-Net stage is enough; a Cart Seg-Net's yaw head is left out: it reads the trunk's
-    features detached, so the rest is the same Seg-Net).
+    Seg-Net stage is enough).
 
     ``expected``: the Seg-Net configuration the weights must have been trained with; a Cart
     checkpoint records its own, and one that differs (say, another voxel size, which the
@@ -88,16 +86,14 @@ def load_segnet_weights(path: str | Path, expected: SegNetConfig | None = None) 
 
 
 def _cart_segnet_weights(cart_file: Path, expected: SegNetConfig | None) -> dict:
-    try:
-        blob = torch.load(cart_file, map_location="cpu", weights_only=True)
-        weights, stored = blob["segnet"], blob["config"]["segnet"]
-    except (OSError, RuntimeError, EOFError, KeyError, TypeError, ValueError) as exc:
-        raise CartbenchError(f"{cart_file}: unreadable Cart checkpoint ({exc})") from exc
+    from baselines.cart.checkpoint import read_weights
+
+    blob = read_weights(cart_file)
+    weights = blob["segnet"]
     if expected is not None:
-        stored_cfg = CartConfig.from_dict({"segnet": stored}).segnet
+        stored_cfg = CartConfig.from_dict(blob["config"]).segnet
         if stored_cfg != expected:
             raise CartbenchError(
                 f"{cart_file}: expected a Seg-Net trained with {expected}, but this Cart "
                 f"checkpoint's Seg-Net has {stored_cfg}; share a Seg-Net of the same recipe")
-    # Cart's yaw head (canonical_yaw) reads the trunk detached and is Cart's alone.
-    return {k: v for k, v in weights.items() if not k.startswith("yaw_head.")}
+    return weights

@@ -207,8 +207,8 @@ def _default() -> CartConfig:
     # One CPU thread, the two stages in turn, on the default preset (2700 clouds of 2048
     # points): README.md gives the measured per-step times and the whole run's wall time.
     return CartConfig(
-        seg_train=StageConfig(steps=2000, batch_size=8, lr=2e-3),
-        art_train=StageConfig(steps=1800, batch_size=8, lr=1e-3),
+        seg_train=StageConfig(steps=1500, batch_size=8, lr=2e-3),
+        art_train=StageConfig(steps=1200, batch_size=8, lr=1e-3),
         warn_minutes=30.0,
         recipe="default",
     )

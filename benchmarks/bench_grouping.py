@@ -1,11 +1,10 @@
 """Art-Net training steps with PointNet++'s neighbourhoods computed at every step, against
 the cached grouping that training uses (``baselines/cart/train.py`` ``GroupingCache``).
 
-A default-recipe Art-Net (normals read, as the recipe's) takes ``--batches`` real batches of
-a training split, canonicalised as in training; each step is forward + loss + backward +
-Adam. Both ways run on the same batches, alternating rounds (``--rounds``), so a machine
-whose speed drifts weighs on both alike. Also the time to group one batch (FPS, ball
-queries, 3-NN) on its own.
+A default-recipe Art-Net takes ``--batches`` real batches of a training split; each step is
+forward + loss + backward + Adam. Both ways run on the same batches, alternating rounds
+(``--rounds``), so a machine whose speed drifts weighs on both alike. Also the time to group
+one batch (FPS, ball queries, 3-NN) on its own.
 
 Usage::
 
@@ -21,21 +20,13 @@ import argparse
 import statistics
 import time
 
-import numpy as np
 import torch
 
 from baselines.cart.config import recipe
 from baselines.cart.infer import CartModel
 from baselines.cart.losses import art_loss
-from baselines.cart.train import (
-    GroupingCache,
-    NormalCache,
-    _to,
-    art_dataset,
-    canonicalise,
-    command_part_masks,
-)
-from cartbench.data.torch_dataset import collate
+from baselines.cart.train import GroupingCache, command_part_masks
+from cartbench.data.torch_dataset import CartDataset, collate
 
 
 def main() -> None:
@@ -46,7 +37,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     cfg = recipe("default")
-    ds = art_dataset(args.data, cfg)
+    ds = CartDataset(args.data)
     bs = cfg.art_train.batch_size
     batches = [collate([ds[i] for i in range(j * bs, (j + 1) * bs)])
                for j in range(args.batches)]
@@ -56,27 +47,21 @@ def main() -> None:
         for cached in (False, True):
             torch.manual_seed(0)
             art = CartModel(cfg, ds.info.K).artnet.train()
-            normals, groups = NormalCache(cfg.artnet.normal_neighbours), GroupingCache(art.backbone)
-            for b in batches:  # both caches filled first: steady-state steps are timed
-                normals(b)
+            groups = GroupingCache(art.backbone)
+            for b in batches:  # the cache filled first: steady-state steps are timed
                 t = time.perf_counter()
                 groups(b)
                 group_ms.append(1000 * (time.perf_counter() - t))
             opt = torch.optim.Adam(art.parameters(), 1e-3)
-            rng = np.random.default_rng(0)
 
-            def step(batch: dict, art=art, normals=normals, groups=groups, opt=opt, rng=rng,
-                     cached=cached) -> None:
-                batch = normals(batch)
-                grouping = groups(batch) if cached else None
-                part = command_part_masks(batch, None)
-                b = _to(canonicalise(batch, rng, cfg.canonical_jitter_deg), "cpu")
-                out = art(b["points"], b["command_target_node"], None,
-                          where=part & b["command_mask"].unsqueeze(-1),
-                          normals=b["point_normal"], grouping=grouping)
+            def step(b: dict, art=art, groups=groups, opt=opt, cached=cached) -> None:
+                grouping = groups(b) if cached else None
+                part = command_part_masks(b, None)
+                out = art(b["points"], b["command_target_node"],
+                          where=part & b["command_mask"].unsqueeze(-1), grouping=grouping)
                 loss = art_loss(out, b["points"], part, b["command_mask"],
                                 b["command_joint_type"], b["command_axis"], b["command_pivot"],
-                                b["command_motion"], cfg.artnet.axis_loss)["total"]
+                                b["command_motion"])["total"]
                 opt.zero_grad()
                 loss.backward()
                 opt.step()

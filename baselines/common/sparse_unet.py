@@ -212,9 +212,8 @@ def gather_conv(feats: torch.Tensor, weight: torch.Tensor,
 def per_offset_conv(feats: torch.Tensor, weight: torch.Tensor,
                     pairs: list[tuple[int, torch.Tensor, torch.Tensor]], num_out: int
                     ) -> torch.Tensor:
-    """What :func:`gather_conv` computes, written as one autograd node per offset: the form
-    used before the nineteenth session, kept as the reference that tests and
-    ``benchmarks/bench_sparse_conv.py`` compare it with."""
+    """What :func:`gather_conv` computes, written as one autograd node per offset: the
+    reference that tests and ``benchmarks/bench_sparse_conv.py`` compare it with."""
     out = feats.new_zeros((num_out, weight.shape[2]))
     for o, src, dst in pairs:
         if len(dst):

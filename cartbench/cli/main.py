@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: Threads per process for torch/OpenMP unless the user sets OMP_NUM_THREADS. Measured on a
 #: 2-core machine with other processes running: the sparse U-Net's forward took 21.8 s with 2
-#: threads and 0.09 s with 1 (baselines/cart/README.md). Set before torch is ever imported.
+#: threads and 0.09 s with 1. Set before torch is ever imported.
 DEFAULT_THREADS = "1"
 
 

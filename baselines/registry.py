@@ -37,7 +37,8 @@ _METHODS: tuple[MethodInfo, ...] = (
         "baselines.cart.method:CartMethod",
         "single",
         "Cart (CVPR 2023): sparse-U-Net Seg-Net clusters parts, PointNet++ Art-Net "
-        "with part-aware command encoding votes joints and motion, TTSA refines motion",
+        "with part-aware command encoding votes joints and motion, TTSA tunes the motion "
+        "decoder at test time (Eq. 6)",
         trainable=True,
     ),
     MethodInfo(

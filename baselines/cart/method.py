@@ -84,7 +84,8 @@ def inference_overrides(cfg: CartConfig, overrides: dict, where: str) -> CartCon
 class CartMethod(Predictor):
     name = "cart"
     summary = ("Cart (CVPR 2023): sparse-U-Net Seg-Net clusters parts, PointNet++ Art-Net "
-               "with part-aware command encoding votes joints and motion, TTSA refines motion")
+               "with part-aware command encoding votes joints and motion, TTSA tunes the motion "
+               "decoder at test time (Eq. 6)")
     input_kind = "single"
     trainable = True
     default_config: dict[str, Any] = {

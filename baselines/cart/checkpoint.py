@@ -22,7 +22,7 @@ from baselines.cart.infer import CartModel
 from cartbench.errors import CartbenchError
 
 FORMAT = "cart-weights"
-#: Version 2: the networks of Sec. 4 alone (no yaw head, front classifier or joint ranges).
+#: The layout this module writes: the two networks of Sec. 4 and their configuration.
 FORMAT_VERSION = 2
 FILENAME = "cart.pt"
 

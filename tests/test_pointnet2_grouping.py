@@ -6,9 +6,7 @@ import math
 
 import torch
 
-from baselines.cart.config import recipe
 from baselines.cart.geometry import rotate_z
-from baselines.cart.infer import CartModel
 from baselines.cart.train import GroupingCache
 from baselines.common.pointnet2 import Grouping, PointNet2Seg, SALevel
 
@@ -58,17 +56,6 @@ def test_grouping_of_a_turned_cloud_serves_the_turned_cloud():
     other_fp = Grouping(g.centres, g.neighbours, other.interp)
     for mixed in (other_sa, other_fp):
         assert not torch.allclose(net(turned, turned, mixed), net(turned, turned), atol=1e-3)
-
-
-def test_part_input_repeats_the_grouping_per_command():
-    torch.manual_seed(0)
-    cfg = recipe("tiny").with_overrides({"artnet.part_input": True})
-    art = CartModel(cfg, K=3).artnet.eval()
-    pts = torch.rand(2, 300, 3)
-    mask = torch.rand(2, 3, 300) > 0.5
-    g = art.backbone.grouping(pts)
-    assert torch.equal(art.point_features(pts, mask, grouping=g), art.point_features(pts, mask))
-    assert g.repeat_rows(3).neighbours[0].shape[0] == 6
 
 
 def test_training_cache_groups_each_row_once_in_the_sample_frame():

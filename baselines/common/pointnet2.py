@@ -137,10 +137,6 @@ class Grouping:
         """Cloud ``i``'s grouping alone (a batch of one)."""
         return self._map(lambda t: t[i:i + 1])
 
-    def repeat_rows(self, times: int) -> Grouping:
-        """Each cloud's grouping ``times`` times in a row (B * times clouds)."""
-        return self._map(lambda t: t.repeat_interleave(times, dim=0))
-
     @staticmethod
     def stack(rows: Sequence[Grouping]) -> Grouping:
         """One grouping of the concatenated batches ``rows``, indices as int64."""

@@ -80,10 +80,12 @@ class ClusterConfig:
 class TTSAConfig:
     """Test-time State Adaptation (Sec. 4.3, Eq. 6): ``steps`` Adam steps of learning rate
     ``lr`` on a per-sample copy of Art-Net's motion decoder. 0 steps leaves Art-Net's motion
-    as it is (what ``cart-no-ttsa`` does whatever the steps)."""
+    as it is (what ``cart-no-ttsa`` does whatever the steps). The defaults were chosen on the
+    ``default`` preset's validation split (README.md, Results); Adam's step moves every weight
+    of the decoder by about ``lr``, so rates of 1e-3 and above overshoot."""
 
     steps: int = 5
-    lr: float = 1e-3
+    lr: float = 3e-5
 
     def __post_init__(self) -> None:
         if isinstance(self.steps, bool) or not isinstance(self.steps, int) or self.steps < 0:

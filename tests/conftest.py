@@ -1,6 +1,6 @@
 """Shared pytest fixtures.
 
-``tiny_split``: one small generated data set for the whole session (built-in library, preset
+``tiny_split``: one small generated data set for the whole test run (built-in library, preset
 ``demo`` cut to cabinet + storage, 4 / 2 / 2 samples per category, N = 1024, K = 3, three
 library objects per category; a few seconds). It maps "train", "val", "test", "test_public",
 "test_private" to file paths. Tests must not modify those files: copy them first.

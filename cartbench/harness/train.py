@@ -75,7 +75,7 @@ class TrainRun:
 
     @property
     def seconds(self) -> float:
-        """Training seconds so far, over every resumed session."""
+        """Training seconds so far, summed over the run and every resume of it."""
         return self._seconds0 + time.perf_counter() - self._t0
 
     def log(self, step: int, epoch: int, **values: float) -> None:

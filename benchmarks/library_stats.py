@@ -3,7 +3,7 @@
 Usage::
 
     .venv/bin/python benchmarks/library_stats.py --real ../shared/partnet-mobility-dev \\
-        [--per-category 12] [--seed 0] [--json OUT]
+        [--per-category 12] [--seed 0] [--json OUT] [--previous PREVIOUS.json]
 
 Every object is loaded as the generator loads it (object frame, rest box diagonal D = 1). Its
 *front* is measured, not assumed: the horizontal direction in which its movable parts' centres
@@ -18,6 +18,8 @@ it). Per category (median over objects, and the range):
 - triangles per object.
 
 Built-in objects are built into a temporary folder (``--per-category`` of each category).
+``--previous`` adds a column from the ``--json`` file of an earlier library version (run this
+script with that version's checkout first on ``PYTHONPATH``).
 """
 
 from __future__ import annotations
@@ -163,13 +165,18 @@ ROWS = (("objects", None, 0), ("depth_D", "depth (D)", 2), ("width_D", "width (D
         ("triangles", "triangles", 0))
 
 
-def markdown(real: dict[str, dict], builtin: dict[str, dict]) -> str:
+def markdown(real: dict[str, dict], builtin: dict[str, dict],
+             previous: tuple[str, dict[str, dict]] | None = None) -> str:
+    """One table per category: real, built-in, and optionally (label, summary) of an earlier
+    library."""
+    tables = [real, builtin] + ([previous[1]] if previous else [])
+    head = "| | real | built-in |" + (f" {previous[0]} |" if previous else "")
     lines = []
     for cat in sorted(set(real) | set(builtin)):
-        lines += [f"**{cat}** (median (min-max))", "", "| | real | built-in |", "|---|---|---|"]
+        lines += [f"**{cat}** (median (min-max))", "", head, "|---" * len(tables) + "|---|"]
         for key, label, digits in ROWS:
             cells = []
-            for table in (real, builtin):
+            for table in tables:
                 v = table.get(cat, {}).get(key)
                 if key == "objects":
                     cells.append("-" if v is None else str(v))
@@ -177,7 +184,7 @@ def markdown(real: dict[str, dict], builtin: dict[str, dict]) -> str:
                     cells.append("-" if v is None else f"{v:.0f}")
                 else:
                     cells.append(_fmt(v, digits))
-            lines.append(f"| {label or 'objects'} | {cells[0]} | {cells[1]} |")
+            lines.append(f"| {label or 'objects'} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
 
@@ -188,13 +195,23 @@ def main() -> int:
     ap.add_argument("--per-category", type=int, default=12, help="built-in objects per category")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, help="write every object's statistics here")
+    ap.add_argument("--previous", type=Path,
+                    help="a --json file of an earlier library version, shown as a third column")
     args = ap.parse_args()
+    from generators.library import GENERATOR_VERSION
+
+    previous = None
+    if args.previous:
+        old = json.loads(args.previous.read_text())
+        previous = (f"built-in {old.get('generator_version', 'previous')}",
+                    old["built_in_summary"])
     real_objs = load_folder(args.real)
     lib_objs = built_in(args.per_category, args.seed)
     real, lib = category_stats(real_objs), category_stats(lib_objs)
-    print(markdown(real, lib))
+    print(markdown(real, lib, previous))
     if args.json:
-        args.json.write_text(json.dumps({"real": real_objs, "built_in": lib_objs,
+        args.json.write_text(json.dumps({"generator_version": GENERATOR_VERSION,
+                                         "real": real_objs, "built_in": lib_objs,
                                          "real_summary": real, "built_in_summary": lib},
                                         indent=1))
     return 0

@@ -74,7 +74,7 @@ def plan_methods(out_dir: Path, names: Sequence[str] | None = None, *,
         elif not train:
             plans.append(DemoPlan(info, False, reason=(
                 f"learns and has no checkpoint in {run_dir}; `cartbench demo` without "
-                f"--no-train trains it with its small demo recipe first, or {how}")))
+                f"--no-train trains it with its demo recipe first, or {how}")))
         else:
             plans.append(DemoPlan(info, True, checkpoint=run_dir, recipe=dict(recipe)))
     return plans
@@ -82,9 +82,9 @@ def plan_methods(out_dir: Path, names: Sequence[str] | None = None, *,
 
 #: Marks a method trained by its demo recipe during this run.
 DEMO_TRAINED = " *"
-DEMO_FOOTNOTE = (" * trained here by its small demo recipe (seconds on 2 cores): a check that the "
-                 "pipeline runs, not the method's accuracy;\n   baselines/<name>/README.md has "
-                 "the numbers of its default recipe.")
+DEMO_FOOTNOTE = (" * trained here by its demo recipe (fewer steps than its default recipe);\n"
+                 "   baselines/<name>/README.md has the numbers of its default recipe on the "
+                 "default preset.")
 
 
 def _label(info: MethodInfo, demo_trained: bool = False) -> str:
@@ -138,14 +138,10 @@ def run_methods(out_dir: Path, files: dict[str, str], *,
     with OMP_NUM_THREADS threads (1 unless set; cartbench/cli/main.py says why).
     Returns {name: EvaluationResult}.
     """
-    from cartbench.evaluation import build_report, evaluate, render_text, write_json
-    from cartbench.harness import predict, train
+    from cartbench.evaluation import render_text
 
     out_dir = Path(out_dir)
-    for key in ("test", "test_public", "test_private"):
-        if key not in files:
-            raise CartbenchError(f"expected a {key} file among the demo's splits, got "
-                                 f"{sorted(files)}")
+    _check_test_files(files)
     plans = plan_methods(out_dir, methods, train=train_missing)
     ready = [p for p in plans if p.ready]
     for p in plans:
@@ -157,42 +153,79 @@ def run_methods(out_dir: Path, files: dict[str, str], *,
     for i, p in enumerate(ready, 1):
         info = p.info
         tag = f"      [{i}/{len(ready)}] {_label(info)}"
-        if p.recipe is not None and not (p.checkpoint / "final").is_dir():
-            recipe = dict(p.recipe)
-            print(f"{tag}: training with its demo recipe {recipe} into {p.checkpoint}")
-            resume = (p.checkpoint / "run.json").is_file()
-            try:
-                train(info.name, files["train"], files.get("val"), p.checkpoint, resume=resume,
-                      **recipe)
-            except CartbenchError as exc:
-                print(f"{tag}: training failed: {exc}")
-                continue
-        data = files["test"] if info.needs_labels else files["test_public"]
-        pred_path = out_dir / "predictions" / f"{info.name}.h5"
-        print(f"{tag}: predict on {Path(data).name}"
-              + (" (labels read: an oracle, not a method)" if info.needs_labels else ""))
-        try:
-            r = predict(info.name, data, pred_path, checkpoint=p.checkpoint,
-                        allow_labels=info.needs_labels)
-        except CartbenchError as exc:
-            print(f"{tag}: failed: {exc}")
+        if not _train_if_needed(p, files, tag):
             continue
-        res = evaluate(pred_path, files["test_private"])
-        write_json(build_report(res), out_dir / "reports" / f"{info.name}.json")
-        print(f"{tag}: {r.num_samples} samples in {r.seconds:.1f} s; scored against "
-              f"{Path(files['test_private']).name}")
+        res = _predict_and_score(p, files, out_dir, tag)
+        if res is None:
+            continue
         results[info.name] = (info, res)
         if p.recipe is not None:
             demo_trained.add(info.name)
         title = f"=== {_label(info, p.recipe is not None)} ==="
         blocks.append(f"{title}\n{render_text(res)}")
+    _print_results(out_dir, results, frozenset(demo_trained), blocks)
+    return {name: res for name, (_info, res) in results.items()}
+
+
+def _check_test_files(files: dict[str, str]) -> None:
+    for key in ("test", "test_public", "test_private"):
+        if key not in files:
+            raise CartbenchError(f"expected a {key} file among the demo's splits, got "
+                                 f"{sorted(files)}")
+
+
+def _print_results(out_dir: Path, results: dict[str, tuple[MethodInfo, object]],
+                   demo_trained: frozenset[str], blocks: list[str]) -> None:
+    """Each method's report block, then the summary table and where the files are."""
     print()
     for b in blocks:
         print(b)
     if results:
-        print(summary_table(results, frozenset(demo_trained)))
+        print(summary_table(results, demo_trained))
         if demo_trained:
             print(DEMO_FOOTNOTE)
         print(f"predictions in {out_dir / 'predictions'}, JSON reports in "
               f"{out_dir / 'reports'}")
-    return {name: res for name, (_info, res) in results.items()}
+
+
+def _train_if_needed(p, files: dict[str, str], tag: str) -> bool:
+    """Train a method planned with a demo recipe and no final checkpoint yet (resuming a run
+    left unfinished); False when the training failed (said on stdout)."""
+    from cartbench.harness import train
+
+    if p.recipe is None or (p.checkpoint / "final").is_dir():
+        return True
+    recipe = dict(p.recipe)
+    print(f"{tag}: training with its demo recipe {recipe} into {p.checkpoint}")
+    resume = (p.checkpoint / "run.json").is_file()
+    try:
+        train(p.info.name, files["train"], files.get("val"), p.checkpoint, resume=resume,
+              **recipe)
+    except CartbenchError as exc:
+        print(f"{tag}: training failed: {exc}")
+        return False
+    return True
+
+
+def _predict_and_score(p, files: dict[str, str], out_dir: Path, tag: str):
+    """Predict on the public test file (the full one for an oracle), evaluate against the
+    private file and write the JSON report; None when the prediction failed (said on stdout)."""
+    from cartbench.evaluation import build_report, evaluate, write_json
+    from cartbench.harness import predict
+
+    info = p.info
+    data = files["test"] if info.needs_labels else files["test_public"]
+    pred_path = out_dir / "predictions" / f"{info.name}.h5"
+    print(f"{tag}: predict on {Path(data).name}"
+          + (" (labels read: an oracle, not a method)" if info.needs_labels else ""))
+    try:
+        r = predict(info.name, data, pred_path, checkpoint=p.checkpoint,
+                    allow_labels=info.needs_labels)
+    except CartbenchError as exc:
+        print(f"{tag}: failed: {exc}")
+        return None
+    res = evaluate(pred_path, files["test_private"])
+    write_json(build_report(res), out_dir / "reports" / f"{info.name}.json")
+    print(f"{tag}: {r.num_samples} samples in {r.seconds:.1f} s; scored against "
+          f"{Path(files['test_private']).name}")
+    return res

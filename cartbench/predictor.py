@@ -119,6 +119,41 @@ def _overrides(cls: type, name: str) -> bool:
     return False
 
 
+def _check_description(cls: type[Predictor], where: str) -> None:
+    """``name``, ``summary`` (one line) and ``input_kind`` of a subclass being defined."""
+    for attr in ("name", "summary", "input_kind"):
+        value = getattr(cls, attr, None)
+        if not isinstance(value, str) or not value.strip():
+            raise PredictorDefinitionError(
+                f"{where}: expected class attribute {attr!r} (a non-empty str), got "
+                f"{value!r}; every Predictor subclass defines name, summary and input_kind"
+            )
+    if cls.input_kind not in INPUT_KINDS:
+        raise PredictorDefinitionError(
+            f"{where}: expected input_kind in {INPUT_KINDS}, got {cls.input_kind!r}"
+        )
+    if "\n" in cls.summary:
+        raise PredictorDefinitionError(f"{where}: expected a one-line summary, got a newline")
+
+
+def _check_implementation(cls: type[Predictor], where: str) -> None:
+    """A prediction method, a dict ``default_config``, and fit/save/load when trainable."""
+    if not (_overrides(cls, "predict") or _overrides(cls, "predict_batch")):
+        raise PredictorDefinitionError(
+            f"{where}: expected an implementation of predict(sample) or "
+            f"predict_batch(samples), got neither"
+        )
+    if not isinstance(cls.default_config, dict):
+        raise PredictorDefinitionError(f"{where}: expected default_config to be a dict")
+    if cls.trainable:
+        missing = [m for m in ("fit", "save", "load") if not _overrides(cls, m)]
+        if missing:
+            raise PredictorDefinitionError(
+                f"{where}: trainable = True needs {', '.join(missing)}(); got no "
+                f"implementation of {', '.join(missing)}"
+            )
+
+
 class Predictor:
     """Base class of every method (LeRobot-style: class attributes describe it).
 
@@ -156,33 +191,8 @@ class Predictor:
         if abstract:
             return
         where = f"{cls.__module__}.{cls.__qualname__}"
-        for attr in ("name", "summary", "input_kind"):
-            value = getattr(cls, attr, None)
-            if not isinstance(value, str) or not value.strip():
-                raise PredictorDefinitionError(
-                    f"{where}: expected class attribute {attr!r} (a non-empty str), got "
-                    f"{value!r}; every Predictor subclass defines name, summary and input_kind"
-                )
-        if cls.input_kind not in INPUT_KINDS:
-            raise PredictorDefinitionError(
-                f"{where}: expected input_kind in {INPUT_KINDS}, got {cls.input_kind!r}"
-            )
-        if "\n" in cls.summary:
-            raise PredictorDefinitionError(f"{where}: expected a one-line summary, got a newline")
-        if not (_overrides(cls, "predict") or _overrides(cls, "predict_batch")):
-            raise PredictorDefinitionError(
-                f"{where}: expected an implementation of predict(sample) or "
-                f"predict_batch(samples), got neither"
-            )
-        if not isinstance(cls.default_config, dict):
-            raise PredictorDefinitionError(f"{where}: expected default_config to be a dict")
-        if cls.trainable:
-            missing = [m for m in ("fit", "save", "load") if not _overrides(cls, m)]
-            if missing:
-                raise PredictorDefinitionError(
-                    f"{where}: trainable = True needs {', '.join(missing)}(); got no "
-                    f"implementation of {', '.join(missing)}"
-                )
+        _check_description(cls, where)
+        _check_implementation(cls, where)
         if register:
             _register(cls)
 

@@ -135,6 +135,22 @@ class PartInfo:
     joint: Joint | None
 
 
+def _check_joint_motion(j: Joint, where: str) -> None:
+    """A moving joint has a non-zero finite axis; a commandable one finite limits in order."""
+    n = float(np.linalg.norm(j.axis))
+    if j.type != "fixed" and not (n > 1e-9 and math.isfinite(n)):
+        raise ObjectModelError(
+            f"{where}: joint {j.name!r}: expected a non-zero finite axis, got norm {n}"
+        )
+    if j.type in COMMANDABLE_TYPES and not (
+        math.isfinite(j.lower) and math.isfinite(j.upper) and j.upper >= j.lower
+    ):
+        raise ObjectModelError(
+            f"{where}: joint {j.name!r}: expected finite limits lower <= upper, "
+            f"got [{j.lower}, {j.upper}]"
+        )
+
+
 @dataclass
 class ArticulatedObject:
     """A kinematic tree with meshes. See the module docstring for frames and units."""
@@ -161,34 +177,9 @@ class ArticulatedObject:
             raise ObjectModelError(f"{where}: expected at least one link, got none")
         children: dict[str, str] = {}
         for j in self.joints:
-            if j.type not in JOINT_TYPES:
-                raise ObjectModelError(
-                    f"{where}: joint {j.name!r} has unsupported type {j.type!r}; "
-                    f"expected one of {JOINT_TYPES}"
-                )
-            for end in (j.parent, j.child):
-                if end not in self.links:
-                    raise ObjectModelError(
-                        f"{where}: joint {j.name!r} refers to link {end!r}, which does not exist"
-                    )
-            if j.child in children:
-                raise ObjectModelError(
-                    f"{where}: link {j.child!r} has two parent joints "
-                    f"({children[j.child]!r} and {j.name!r})"
-                )
+            self._check_joint_links(j, children, where)
             children[j.child] = j.name
-            n = float(np.linalg.norm(j.axis))
-            if j.type != "fixed" and not (n > 1e-9 and math.isfinite(n)):
-                raise ObjectModelError(
-                    f"{where}: joint {j.name!r}: expected a non-zero finite axis, got norm {n}"
-                )
-            if j.type in COMMANDABLE_TYPES and not (
-                math.isfinite(j.lower) and math.isfinite(j.upper) and j.upper >= j.lower
-            ):
-                raise ObjectModelError(
-                    f"{where}: joint {j.name!r}: expected finite limits lower <= upper, "
-                    f"got [{j.lower}, {j.upper}]"
-                )
+            _check_joint_motion(j, where)
         roots = [name for name in self.links if name not in children]
         if len(roots) != 1:
             raise ObjectModelError(
@@ -198,6 +189,25 @@ class ArticulatedObject:
         self._order = self._topological_order()
         if len(self._order) != len(self.joints):
             raise ObjectModelError(f"{where}: the joints contain a cycle")
+
+    def _check_joint_links(self, j: Joint, children: dict[str, str], where: str) -> None:
+        """The joint's type is known, both its links exist and its child has no other parent
+        joint among ``children`` (child link -> joint name, the joints seen so far)."""
+        if j.type not in JOINT_TYPES:
+            raise ObjectModelError(
+                f"{where}: joint {j.name!r} has unsupported type {j.type!r}; "
+                f"expected one of {JOINT_TYPES}"
+            )
+        for end in (j.parent, j.child):
+            if end not in self.links:
+                raise ObjectModelError(
+                    f"{where}: joint {j.name!r} refers to link {end!r}, which does not exist"
+                )
+        if j.child in children:
+            raise ObjectModelError(
+                f"{where}: link {j.child!r} has two parent joints "
+                f"({children[j.child]!r} and {j.name!r})"
+            )
 
     def _topological_order(self) -> list[Joint]:
         by_parent: dict[str, list[Joint]] = {}

@@ -10,7 +10,7 @@ changed (``cartbench generate --track rotated``; :mod:`cartbench.tracks`).
 
 Presets (sample counts are per category and split):
 
-- ``demo``: all nine categories, N = 1024, K = 3, 24 / 6 / 6 (train / val / test): the
+- ``demo``: all nine categories, N = 1024, K = 3, 80 / 10 / 6 (train / val / test): the
   README's demo, about a minute on 2 cores.
 - ``default``: all nine, N = 2048, K = 3, 300 / 50 / 50: the built-in benchmark, sized for a
   2-core laptop.
@@ -35,8 +35,10 @@ from generators.render.camera import CameraSettings
 #: not the renderer's pixel order, and public files withhold the yaw; 3, the ``track`` setting
 #: replaces ``yaw_range_deg`` and the presets default to the canonical track (yaw 0); 4, joint
 #: states are redrawn while parts pass through each other (generators/collision.py) and each
-#: object's front is found from its geometry (generators/front.py).
-GENERATOR_ID = "cartbench-gen/4"
+#: object's front is found from its geometry (generators/front.py); 5, the built-in library
+#: (cartbench-library/2) draws other objects: real-object proportions and part layouts, bevelled,
+#: tapered and extruded pieces.
+GENERATOR_ID = "cartbench-gen/5"
 SOURCES = ("builtin", "partnet-mobility", "shape2motion")
 SPLITS = ("train", "val", "test")
 
@@ -89,12 +91,22 @@ class GeneratorConfig:
         self.validate()
 
     def validate(self) -> None:
+        """Refuse a setting out of range, naming it with what was expected and what came."""
+        self._check_objects()
+        self._check_clouds()
+        self._check_splits()
+
+    def _check_objects(self) -> None:
+        """Source, track and categories: which objects are drawn."""
         if self.source not in SOURCES:
             raise CartbenchError(f"expected source in {SOURCES}, got {self.source!r}")
         check_track(self.track, where="generator setting track")
         check_categories(self.categories)
         for split, cats in self.split_categories.items():
             check_categories(cats, where=f"split_categories[{split}]")
+
+    def _check_clouds(self) -> None:
+        """State nodes, points per cloud and the renderer: what one sample holds."""
         if self.K < 2:
             raise CartbenchError(f"expected K >= 2 state nodes, got K = {self.K}")
         if self.num_points < 16:
@@ -107,6 +119,9 @@ class GeneratorConfig:
 
         if self.renderer not in RENDERERS:
             raise CartbenchError(f"unknown renderer {self.renderer!r}; expected one of {RENDERERS}")
+
+    def _check_splits(self) -> None:
+        """Sample counts, category mapping, shards and instance fractions of the splits."""
         if set(self.samples) != set(SPLITS) or any(int(v) < 0 for v in self.samples.values()):
             raise CartbenchError(f"expected samples for {SPLITS} >= 0, got {self.samples}")
         for src, dst in self.category_map.items():
@@ -160,7 +175,7 @@ def preset(name: str) -> GeneratorConfig:
             preset="demo",
             num_points=1024,
             min_part_points=32,
-            samples={"train": 24, "val": 6, "test": 6},
+            samples={"train": 80, "val": 10, "test": 6},
             library_per_category=8,
             samples_per_shard=24,
             camera=CameraSettings(width=160, height=120).to_dict(),

@@ -115,11 +115,9 @@ class GenerationWarning(UserWarning):
     """A category of the configuration gives no samples in some split (reported, not fatal)."""
 
 
-def plan_shards(
-    config: GeneratorConfig, objects: dict[str, list], out_dir: Path
-) -> list[ShardTask]:
-    """Every shard of every split, in a fixed order."""
-    ids = {cat: [oid for oid, _ in objs] for cat, objs in objects.items()}
+def _check_loadable(config: GeneratorConfig, ids: dict[str, list[str]]) -> list[str]:
+    """A note for each category with samples to make but no loadable object (an error for
+    the built-in source, or when no category has any)."""
     notes: list[str] = []
     for split in SPLITS:
         for cat in config.categories_of(split):
@@ -138,6 +136,27 @@ def plan_shards(
             f"no loadable objects of the categories {list(config.categories)} in the "
             f"{config.source} source {config.source_root}; see `cartbench objects list`"
         )
+    return notes
+
+
+def _shard_tasks(config: GeneratorConfig, split: str, cat: str, refs: tuple[ObjectRef, ...],
+                 out_dir: Path, cfg_json: str) -> list[ShardTask]:
+    """The split's samples of one category cut into shards of ``samples_per_shard``."""
+    n = int(config.samples[split])
+    tasks = []
+    for shard, start in enumerate(range(0, n, config.samples_per_shard)):
+        count = min(config.samples_per_shard, n - start)
+        out = out_dir / "shards" / split / f"{cat}-{shard:04d}.h5"
+        tasks.append(ShardTask(split, cat, shard, start, count, refs, str(out), cfg_json))
+    return tasks
+
+
+def plan_shards(
+    config: GeneratorConfig, objects: dict[str, list], out_dir: Path
+) -> list[ShardTask]:
+    """Every shard of every split, in a fixed order."""
+    ids = {cat: [oid for oid, _ in objs] for cat, objs in objects.items()}
+    notes = _check_loadable(config, ids)
     assignment = assign_instance_splits(
         {c: v for c, v in ids.items() if c in config.categories},
         config.split_fractions,
@@ -160,10 +179,7 @@ def plan_shards(
                                  f"{config.few_instances_split}: no {split} samples")
                     continue
                 raise CartbenchError(f"category {cat!r} has no object instance in split {split!r}")
-            for shard, start in enumerate(range(0, n, config.samples_per_shard)):
-                count = min(config.samples_per_shard, n - start)
-                out = out_dir / "shards" / split / f"{cat}-{shard:04d}.h5"
-                tasks.append(ShardTask(split, cat, shard, start, count, refs, str(out), cfg_json))
+            tasks.extend(_shard_tasks(config, split, cat, refs, out_dir, cfg_json))
     for note in notes:
         warnings.warn(note, GenerationWarning, stacklevel=2)
     return tasks
@@ -187,7 +203,7 @@ def run_shard(task: ShardTask) -> ShardResult:
     from generators.loaders import load_object
     from generators.render import get_renderer
     from generators.render.camera import CameraSettings
-    from generators.samples import SampleMaker, SampleRejected, SampleSettings
+    from generators.samples import SampleMaker, SampleSettings
 
     if shard_is_done(task):
         return ShardResult(task, task.count, reused=True)
@@ -228,49 +244,54 @@ def run_shard(task: ShardTask) -> ShardResult:
             generator_config=config.to_dict(),
             generator_id=config.generator_id,
         ) as writer:
-            n_obj = len(task.objects)
             for i in range(task.start, task.start + task.count):
-                seed = sample_seed(config.seed, task.split, task.category, i)
-                sample = None
-                for attempt in range(n_obj):
-                    ref = task.objects[(i + attempt) % n_obj]
-                    if ref.object_id in dead:
-                        continue
-                    rng = np.random.default_rng(seed + attempt)
-                    try:
-                        maker = maker_for(ref)
-                    except CartbenchError as exc:
-                        # Cannot load, render, or has no part of the commanded joint types:
-                        # never tried again in this shard.
-                        dead[ref.object_id] = str(exc)
-                        rejected.append((ref.object_id, str(exc)))
-                        continue
-                    try:
-                        sample = maker.make(
-                            rng,
-                            f"{task.category}/{ref.object_id}/{i:06d}",
-                            {
-                                "source": config.source,
-                                "object_id": ref.object_id,
-                                "object_split": task.split,
-                                "seed": seed + attempt,
-                            },
-                        )
-                        break
-                    except SampleRejected as exc:
-                        rejected.append((ref.object_id, str(exc)))
-                if sample is None:
-                    raise CartbenchError(
-                        f"split {task.split}, category {task.category}: no object gave sample "
-                        f"{i}; reasons: {rejected[-3:]}"
-                    )
-                writer.add(sample)
+                writer.add(_draw_sample(task, config, i, maker_for, dead, rejected))
     finally:
         for scene in scenes:
             scene.close()
     redraws = sum(m.collision_redraws for m in makers.values())
     return ShardResult(task, task.count, rejected, time.perf_counter() - t0,
                        collision_redraws=redraws)
+
+
+def _draw_sample(task: ShardTask, config: GeneratorConfig, i: int, maker_for,
+                 dead: dict[str, str], rejected: list[tuple[str, str]]):
+    """Sample ``i`` of the shard: the task's objects are tried in turn from ``i`` (the next
+    one after a rejected draw); an object that cannot load goes to ``dead`` for the shard."""
+    from generators.samples import SampleRejected
+
+    seed = sample_seed(config.seed, task.split, task.category, i)
+    n_obj = len(task.objects)
+    for attempt in range(n_obj):
+        ref = task.objects[(i + attempt) % n_obj]
+        if ref.object_id in dead:
+            continue
+        rng = np.random.default_rng(seed + attempt)
+        try:
+            maker = maker_for(ref)
+        except CartbenchError as exc:
+            # Cannot load, render, or has no part of the commanded joint types:
+            # never tried again in this shard.
+            dead[ref.object_id] = str(exc)
+            rejected.append((ref.object_id, str(exc)))
+            continue
+        try:
+            return maker.make(
+                rng,
+                f"{task.category}/{ref.object_id}/{i:06d}",
+                {
+                    "source": config.source,
+                    "object_id": ref.object_id,
+                    "object_split": task.split,
+                    "seed": seed + attempt,
+                },
+            )
+        except SampleRejected as exc:
+            rejected.append((ref.object_id, str(exc)))
+    raise CartbenchError(
+        f"split {task.split}, category {task.category}: no object gave sample "
+        f"{i}; reasons: {rejected[-3:]}"
+    )
 
 
 # ---- the whole run -------------------------------------------------------------------------
@@ -393,6 +414,55 @@ def _merged_is_current(path: Path, config: GeneratorConfig, count: int, kind: st
         return False
 
 
+def _run_shards(todo: list[ShardTask], total: int, progress: bool, executor: str,
+                workers: int, scheduler: str | None) -> list[ShardResult]:
+    """Run the shards ``todo`` (a bar over ``total`` samples, the finished ones counted in)."""
+    results: list[ShardResult] = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=total,
+            unit="sample",
+            desc="generate",
+            initial=total - sum(t.count for t in todo),
+        )
+    try:
+        for r in run_all(
+            run_shard, todo, executor=executor, workers=workers, scheduler=scheduler
+        ):
+            results.append(r)
+            if bar:
+                bar.update(r.task.count)
+    finally:
+        if bar:
+            bar.close()
+    return results
+
+
+def _merge_splits(config: GeneratorConfig, tasks: list[ShardTask],
+                  out: Path) -> tuple[dict[str, str], dict[str, int]]:
+    """Each split's shards merged into its file (the test split also into its public and
+    private files) unless already current: (file name -> path, split -> samples)."""
+    files: dict[str, str] = {}
+    counts: dict[str, int] = {}
+    for split in SPLITS:
+        split_tasks = [t for t in tasks if t.split == split]
+        counts[split] = sum(t.count for t in split_tasks)
+        if not split_tasks:
+            continue
+        names = [("full", f"{split}.h5")]
+        if split == "test":
+            names += [("public", "test_public.h5"), ("private", "test_private.h5")]
+        for kind, name in names:
+            path = out / name
+            if not _merged_is_current(path, config, counts[split], kind):
+                merge_split(config, split_tasks, path, kind=kind)
+            files[name.removesuffix(".h5")] = str(path)
+    return files, counts
+
+
 def generate(
     config: GeneratorConfig,
     out_dir: str | os.PathLike,
@@ -427,43 +497,9 @@ def generate(
     else:
         mine = tasks
     todo = [t for t in mine if not shard_is_done(t)]
-    results: list[ShardResult] = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=sum(t.count for t in mine),
-            unit="sample",
-            desc="generate",
-            initial=sum(t.count for t in mine) - sum(t.count for t in todo),
-        )
-    try:
-        for r in run_all(
-            run_shard, todo, executor=executor, workers=workers, scheduler=scheduler
-        ):
-            results.append(r)
-            if bar:
-                bar.update(r.task.count)
-    finally:
-        if bar:
-            bar.close()
-    files: dict[str, str] = {}
-    counts: dict[str, int] = {}
-    if only_shards is None:
-        for split in SPLITS:
-            split_tasks = [t for t in tasks if t.split == split]
-            counts[split] = sum(t.count for t in split_tasks)
-            if not split_tasks:
-                continue
-            names = [("full", f"{split}.h5")]
-            if split == "test":
-                names += [("public", "test_public.h5"), ("private", "test_private.h5")]
-            for kind, name in names:
-                path = out / name
-                if not _merged_is_current(path, config, counts[split], kind):
-                    merge_split(config, split_tasks, path, kind=kind)
-                files[name.removesuffix(".h5")] = str(path)
+    results = _run_shards(todo, sum(t.count for t in mine), progress, executor, workers,
+                          scheduler)
+    files, counts = _merge_splits(config, tasks, out) if only_shards is None else ({}, {})
     report = GenerateReport(
         out_dir=out,
         files=files,

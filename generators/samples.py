@@ -80,6 +80,11 @@ def farthest_point_indices(
     With ``candidates_factor > 0`` the sampling runs on a uniform random subset of at most
     ``candidates_factor * n`` points (FPS cost grows with the input size; a view usually has
     several times N foreground pixels).
+
+    fpsample's bucket FPS (1.0.2) is the exact greedy FPS on float32 squared distances, from the
+    point at position ``start`` of its own kd-tree order (not of ``points``); equal distances,
+    common in rendered views, are resolved in that order too. The labels depend on both, so a
+    faster FPS that gives the same samples has to reproduce fpsample's tree.
     """
     pool = np.arange(len(points))
     if candidates_factor > 0 and len(points) > candidates_factor * n:
@@ -134,9 +139,10 @@ class SampleMaker:
         #: State draws redone because parts passed through each other (reported per shard).
         self.collision_redraws = 0
 
-    def _labels_of(self, view) -> np.ndarray:
+    def _labels_of(self, view, sel: np.ndarray) -> np.ndarray:
+        """Part id of the view's points ``sel`` (only those are looked up)."""
         lut = np.array([self._part_of_link[name] for name in view.link_names], dtype=np.int16)
-        return lut[view.link_index]
+        return lut[view.link_index[sel]]
 
     def make(self, rng: np.random.Generator, sample_id: str, meta: dict) -> Sample:
         st = self.settings
@@ -162,7 +168,7 @@ class SampleMaker:
                 sel = rng.permutation(farthest_point_indices(
                     before.points, n, rng, st.fps_height, st.fps_candidates_factor
                 ))
-                part_b = self._labels_of(before)[sel]
+                part_b = self._labels_of(before, sel)
                 if any(int(np.sum(part_b == p.part_id)) < st.min_part_points for p in commanded):
                     continue
                 after = self.scene.render(cfg_after, camera, rng=rng)
@@ -183,7 +189,7 @@ class SampleMaker:
                     before.points[sel],
                     part_b,
                     after.points[sel_a],
-                    self._labels_of(after)[sel_a],
+                    self._labels_of(after, sel_a),
                 )
         raise SampleRejected(
             f"object {self.obj.object_id!r}: no state draw without parts passing through each "

@@ -39,7 +39,13 @@ from pathlib import Path
 from cartbench.errors import CartbenchError
 from leaderboard import rules
 from leaderboard.columns import rank_order
-from leaderboard.hidden import INPUT_KINDS, PUBLIC_NAMES, build_hidden_split
+from leaderboard.hidden import (
+    INPUT_KINDS,
+    PUBLIC_NAMES,
+    BoardFiles,
+    build_hidden_split,
+    make_private_dir,
+)
 from leaderboard.scoring import redact, score
 from leaderboard.store import COUNTED, Message, QuotaExceeded, Store, db_url
 
@@ -69,23 +75,12 @@ class RescoreOutcome:
 
 
 @dataclass(frozen=True)
-class BoardConfig:
-    #: Per input kind (``single``, ``pair``): the public file's fingerprint.
-    fingerprints: dict[str, str]
-    #: Per input kind: the private labels file (same fingerprint as the public file).
-    labels: dict[str, Path]
-    #: Per input kind: the public file teams predict on.
-    public: dict[str, Path]
+class BoardConfig(BoardFiles):
+    """A configured board: its test files and the operator's limits (submissions per team
+    and UTC day, file size cap in bytes)."""
+
     daily_quota: int
     max_bytes: int
-    #: The track of the board's test split; every scored row answered this track.
-    track: str
-    num_samples: int
-
-
-def _private_dir(path: Path) -> None:
-    path.mkdir(mode=0o700, parents=True, exist_ok=True)
-    os.chmod(path, 0o700)
 
 
 class _LeaseKeeper:
@@ -119,9 +114,9 @@ class Board:
         if self.dir.exists() and not self.dir.is_dir():
             raise CartbenchError(f"{self.dir}: expected a board directory, got a file")
         try:
-            _private_dir(self.dir)
+            make_private_dir(self.dir)
             self.files = self.dir / "files"
-            _private_dir(self.files)
+            make_private_dir(self.files)
         except OSError as exc:
             raise CartbenchError(f"{self.dir}: cannot use as the board directory: {exc}") from exc
         self.store = Store(db_url(self.dir, db))

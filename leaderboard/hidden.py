@@ -49,14 +49,22 @@ HOW_TO_MAKE = (
 
 
 @dataclass(frozen=True)
-class HiddenSplit:
-    """What a board records about its split: per input kind, the fingerprint and files."""
+class BoardFiles:
+    """A board's test split as it is served: per input kind (``single``, ``pair``) the public
+    file's fingerprint, the private labels file (same fingerprint) and the public file teams
+    predict on; the samples and the track every scored row answered."""
 
     fingerprints: dict[str, str]
     labels: dict[str, Path]
     public: dict[str, Path]
     num_samples: int
     track: str
+
+
+@dataclass(frozen=True)
+class HiddenSplit(BoardFiles):
+    """What a board records about its split when it is built: its files, K and N."""
+
     K: int
     num_points: int
 
@@ -96,6 +104,47 @@ def _private_file(path: Path) -> None:
     os.chmod(path, 0o600)
 
 
+def make_private_dir(path: Path) -> None:
+    """``path`` (and its parents) made, readable by the owner only (0700)."""
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    os.chmod(path, 0o700)
+
+
+def _sample_view(base, sample_id: str, input_kind: str, kind: str):
+    """A copy of ``base`` renamed ``sample_id`` as one board file holds it: without the
+    after-cloud for single input, without labels, meta and the commands' answers when public."""
+    s = copy.deepcopy(base)
+    s.sample_id = sample_id
+    if input_kind == "single":
+        s.after_points = None
+        if s.labels is not None:
+            s.labels.after_point_part = None
+    if kind == "public":
+        s.labels = None
+        s.meta = {}
+        for c in s.commands:
+            c.part_id = c.motion = c.joint_type = c.axis = c.pivot = None
+    return s
+
+
+def _close_all(writers: dict, targets: dict) -> dict:
+    """Close every writer (its file made private) and check each input kind's labels and
+    public file share one fingerprint; returns (what, input kind) -> fingerprint."""
+    fingerprints = {}
+    for key, w in writers.items():
+        fingerprints[key] = w.fingerprint
+        w.close()
+        _private_file(targets[key][0])
+    for kind in INPUT_KINDS:
+        if fingerprints[("labels", kind)] != fingerprints[("public", kind)]:
+            raise CartbenchError(
+                f"hidden split: expected the {kind}-input labels and public file to share one "
+                f"fingerprint, got {fingerprints[('labels', kind)]} and "
+                f"{fingerprints[('public', kind)]}"
+            )
+    return fingerprints
+
+
 def build_hidden_split(full: str | os.PathLike, board_dir: Path) -> HiddenSplit:
     """Write the board's private labels and public files from ``full`` (see the module doc)."""
     from cartbench.data import open_split
@@ -107,8 +156,7 @@ def build_hidden_split(full: str | os.PathLike, board_dir: Path) -> HiddenSplit:
     private_dir = board_dir / "private"
     public_dir = board_dir / "public"
     for d in (private_dir, public_dir):
-        d.mkdir(mode=0o700, parents=True, exist_ok=True)
-        os.chmod(d, 0o700)
+        make_private_dir(d)
     public_config = dict(info.generator_config)
     for key in WITHHELD_IN_PUBLIC:
         public_config[key] = "withheld"
@@ -135,35 +183,14 @@ def build_hidden_split(full: str | os.PathLike, board_dir: Path) -> HiddenSplit:
         with open_split(full) as d:
             for new_index, row in enumerate(order):
                 base = d.sample(int(row))
-                for (_what, input_kind), (_p, kind, _a) in targets.items():
-                    s = copy.deepcopy(base)
-                    s.sample_id = f"s{new_index:06d}"
-                    if input_kind == "single":
-                        s.after_points = None
-                        if s.labels is not None:
-                            s.labels.after_point_part = None
-                    if kind == "public":
-                        s.labels = None
-                        s.meta = {}
-                        for c in s.commands:
-                            c.part_id = c.motion = c.joint_type = c.axis = c.pivot = None
-                    writers[(_what, input_kind)].add(s)
+                for (what, input_kind), (_p, kind, _a) in targets.items():
+                    writers[(what, input_kind)].add(
+                        _sample_view(base, f"s{new_index:06d}", input_kind, kind))
     except BaseException:
         for w in writers.values():
             w.abort()
         raise
-    fingerprints = {}
-    for key, w in writers.items():
-        fingerprints[key] = w.fingerprint
-        w.close()
-        _private_file(targets[key][0])
-    for kind in INPUT_KINDS:
-        if fingerprints[("labels", kind)] != fingerprints[("public", kind)]:
-            raise CartbenchError(
-                f"hidden split: expected the {kind}-input labels and public file to share one "
-                f"fingerprint, got {fingerprints[('labels', kind)]} and "
-                f"{fingerprints[('public', kind)]}"
-            )
+    fingerprints = _close_all(writers, targets)
     return HiddenSplit(
         fingerprints={k: fingerprints[("public", k)] for k in INPUT_KINDS},
         labels={k: targets[("labels", k)][0] for k in INPUT_KINDS},

@@ -14,6 +14,7 @@ from __future__ import annotations
 import html
 import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -143,13 +144,19 @@ def _html_table(table: Table, items: list[Entry], paper: dict) -> str:
     )
 
 
+def _entry_links(e: Entry, link: Callable[[str, str], str]) -> str:
+    """The entry's paper and code links that are safe to show, each written by ``link(url,
+    label)``, separated by spaces."""
+    return " ".join(
+        link(u, label) for u, label in ((e.paper_url, "paper"), (e.code_url, "code"))
+        if safe_url(u)
+    )  # fmt: skip
+
+
 def _html_entries(items: list[Entry]) -> str:
     rows = []
     for e in items:
-        links = " ".join(
-            _link(u, label) for u, label in ((e.paper_url, "paper"), (e.code_url, "code"))
-            if safe_url(u)
-        )  # fmt: skip
+        links = _entry_links(e, _link)
         rows.append(
             f'<tr data-order="{e.rank - 1}"><td class="num" data-v="{e.rank}">{e.rank}</td>'
             f'<td class="num" data-v="{e.id}">{e.id}</td><td>{_e(e.team)}</td>'
@@ -268,10 +275,7 @@ def render_markdown(items: list[Entry], info: dict) -> str:
             "Submitted (UTC) | Links | Description |",
             "|---:|---:|---|---|---|---|---|---|---|"]  # fmt: skip
     for e in items:
-        links = " ".join(
-            _md_link(u, label) for u, label in ((e.paper_url, "paper"), (e.code_url, "code"))
-            if safe_url(u)
-        )  # fmt: skip
+        links = _entry_links(e, _md_link)
         out.append(
             f"| {e.rank} | {e.id} | {md_text(e.team)} | {md_text(e.method)} | "
             f"{md_text(INPUT_LABELS.get(e.input_kind, e.input_kind))} | {e.track} | "

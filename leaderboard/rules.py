@@ -80,20 +80,21 @@ def check_method(name: str) -> str:
     name = name.strip() if isinstance(name, str) else name
     if not isinstance(name, str) or not name:
         raise CartbenchError(f"method name: expected a non-empty name, got {name!r}")
-    if len(name) > MAX_METHOD_CHARS or _has_control(name, allow_newlines=False):
-        raise CartbenchError(
-            f"method name: expected at most {MAX_METHOD_CHARS} printable characters, got "
-            f"{len(name)} characters{_control_note(name, False)}: {name[:80]!r}"
-        )
-    return name
+    return _check_printable("method name", name, MAX_METHOD_CHARS, False, f": {name[:80]!r}")
 
 
 def check_description(text: str | None) -> str:
-    text = (text or "").strip()
-    if len(text) > MAX_DESCRIPTION_CHARS or _has_control(text, allow_newlines=True):
+    return _check_printable("description", (text or "").strip(), MAX_DESCRIPTION_CHARS, True)
+
+
+def _check_printable(what: str, text: str, limit: int, allow_newlines: bool,
+                     shown: str = "") -> str:
+    """``text`` when it has at most ``limit`` characters and no control character (newlines
+    allowed when ``allow_newlines``); ``shown`` ends the error message."""
+    if len(text) > limit or _has_control(text, allow_newlines=allow_newlines):
         raise CartbenchError(
-            f"description: expected at most {MAX_DESCRIPTION_CHARS} printable characters, got "
-            f"{len(text)} characters{_control_note(text, True)}"
+            f"{what}: expected at most {limit} printable characters, got "
+            f"{len(text)} characters{_control_note(text, allow_newlines)}{shown}"
         )
     return text
 

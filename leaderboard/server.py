@@ -84,6 +84,16 @@ def create_app(board_dir: str | os.PathLike, db: str | None = None) -> FastAPI:
     board = Board(board_dir, db)
     board.config()  # refuse to serve a board that is not configured
     app = FastAPI(title="cartbench leaderboard", docs_url=None, redoc_url=None, openapi_url=None)
+    _add_error_handlers(app)
+    _add_public_routes(app, board)
+    _add_submission_routes(app, board)
+    app.state.board = board
+    return app
+
+
+def _add_error_handlers(app: FastAPI) -> None:
+    """Every error as JSON ``{"error": ...}``: a CartbenchError with its status, a malformed
+    request 400, anything else 500 without its details."""
 
     @app.exception_handler(CartbenchError)
     async def _cartbench_error(_request: Request, exc: CartbenchError):
@@ -105,8 +115,9 @@ def create_app(board_dir: str | os.PathLike, db: str | None = None) -> FastAPI:
             status_code=500,
         )
 
-    async def team_of(request: Request):
-        return await run_in_threadpool(board.team_of_token, _bearer(request))
+
+def _add_public_routes(app: FastAPI, board: Board) -> None:
+    """What anyone may read: the page, the ranked board and the public test files."""
 
     @app.get("/", response_class=HTMLResponse)
     async def page():
@@ -148,6 +159,13 @@ def create_app(board_dir: str | os.PathLike, db: str | None = None) -> FastAPI:
             filename=PUBLIC_NAMES[kind],
         )  # fmt: skip
 
+
+def _add_submission_routes(app: FastAPI, board: Board) -> None:
+    """A team's own submissions (bearer token): upload, list, read, withdraw, rename."""
+
+    async def team_of(request: Request):
+        return await run_in_threadpool(board.team_of_token, _bearer(request))
+
     @app.post("/api/submissions")
     async def upload(
         request: Request,
@@ -169,30 +187,14 @@ def create_app(board_dir: str | os.PathLike, db: str | None = None) -> FastAPI:
             )
             return JSONResponse(_outcome(out), status_code=413)
         tmp, fd = board.incoming()
-        h = hashlib.sha256()
-        size = 0
-        over = False
-        try:
-            with os.fdopen(fd, "wb") as f:
-                async for chunk in request.stream():
-                    size += len(chunk)
-                    if size > cfg.max_bytes:
-                        over = True
-                        break
-                    h.update(chunk)
-                    f.write(chunk)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        if over:
-            Path(tmp).unlink(missing_ok=True)
+        digest, size = await _receive(request, tmp, fd, cfg.max_bytes)
+        if digest is None:
             out = await run_in_threadpool(
                 lambda: board.refuse_oversize_upload(
                     size=size, when="(cut off while streaming; nothing was stored)", **meta
                 )
             )
             return JSONResponse(_outcome(out), status_code=413)
-        digest = "sha256:" + h.hexdigest()
         out = await run_in_threadpool(lambda: board.accept_upload(tmp, digest, size, **meta))
         code = 422 if out.status == "invalid" else (200 if out.duplicate else 202)
         body = _outcome(out)
@@ -239,8 +241,29 @@ def create_app(board_dir: str | os.PathLike, db: str | None = None) -> FastAPI:
         await run_in_threadpool(lambda: board.rename(sub_id, method, team_row=team))
         return {"id": sub_id, "method": rules.check_method(method)}
 
-    app.state.board = board
-    return app
+
+async def _receive(request: Request, tmp: Path, fd: int, max_bytes: int) -> tuple[str | None, int]:
+    """Stream the request body into the open file ``fd`` (path ``tmp``): ("sha256:<hex>",
+    bytes), or (None, bytes read) with ``tmp`` removed once it passes ``max_bytes``."""
+    h = hashlib.sha256()
+    size = 0
+    over = False
+    try:
+        with os.fdopen(fd, "wb") as f:
+            async for chunk in request.stream():
+                size += len(chunk)
+                if size > max_bytes:
+                    over = True
+                    break
+                h.update(chunk)
+                f.write(chunk)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    if over:
+        Path(tmp).unlink(missing_ok=True)
+        return None, size
+    return "sha256:" + h.hexdigest(), size
 
 
 def serve(board_dir: str | os.PathLike, db: str | None, host: str, port: int) -> None:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import sqlalchemy as sa
@@ -29,6 +28,7 @@ from sqlalchemy import event
 from sqlalchemy.engine import Connection, Engine
 
 from cartbench.errors import CartbenchError
+from cartbench.predictions.validate import ValidationMessage as Message
 from leaderboard import migrations
 
 md = sa.MetaData()
@@ -103,18 +103,6 @@ ENV_DB = "CARTBENCH_LEADERBOARD_DB"
 
 class QuotaExceeded(CartbenchError):
     pass
-
-
-@dataclass(frozen=True)
-class Message:
-    level: str
-    field: str
-    text: str
-    sample_id: str | None = None
-
-    def __str__(self) -> str:
-        where = f"sample {self.sample_id!r}: " if self.sample_id is not None else ""
-        return f"{self.level}: {where}{self.field}: {self.text}"
 
 
 def db_url(board: str | os.PathLike, url: str | None = None) -> str:

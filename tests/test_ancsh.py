@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from baseline_checks import assert_losses_fall, overfit, predict_valid_file
 
 from baselines.ancsh.method import ANCSHMethod, fixed_structures
 from baselines.ancsh.model import ANCSHNet, add_canonical_targets, ancsh_loss
@@ -22,10 +23,8 @@ from baselines.ancsh.naocs import (
 )
 from baselines.cart.config import recipe as cart_recipe
 from baselines.common.train_data import PartRow, TrainData, rotation_z
-from baselines.common.training import Stage, run_stage
-from cartbench.harness import predict, train
+from cartbench.harness import train
 from cartbench.predictions.reader import open_predictions
-from cartbench.predictions.validate import validate
 
 
 @pytest.fixture(scope="module")
@@ -130,11 +129,8 @@ def test_ancsh_loss_falls_when_overfitting(laptop_split):
     data = TrainData(laptop_split["train"], categories=["laptop"])
     batch = add_canonical_targets(data, data.batch(data.rows[:4]), 0.1)
     net = ANCSHNet(cart_recipe("tiny").artnet, 1)
-    res = run_stage("overfit", Stage(30, 4, 3e-3), net.parameters(), iter([batch] * 30),
-                    lambda b: ancsh_loss(net, b))
-    assert res.last["total"] < 0.7 * res.first["total"]
-    for k in ("seg", "naocs", "npcs", "heat"):
-        assert res.last[k] < res.first[k], k
+    res = overfit(net.parameters(), batch, lambda b: ancsh_loss(net, b))
+    assert_losses_fall(res, ("seg", "naocs", "npcs", "heat"))
 
 
 def test_train_and_predict_write_a_valid_file_with_uncovered_categories_unanswered(
@@ -143,9 +139,7 @@ def test_train_and_predict_write_a_valid_file_with_uncovered_categories_unanswer
            "categories": ["laptop"]}
     train("ancsh", laptop_split["train"], None, tmp_path / "run", config=cfg, progress=False)
     out = tmp_path / "pred.h5"
-    predict("ancsh", laptop_split["test"], out, checkpoint=tmp_path / "run", progress=False)
-    rep = validate(out, laptop_split["test"])
-    assert rep.ok, rep.format()
+    predict_valid_file("ancsh", laptop_split["test"], out, tmp_path / "run")
     with open_predictions(out) as f:
         for sid in f.sample_ids:
             sp = f.sample(sid)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from baseline_checks import assert_losses_fall, overfit, predict_valid_file
 
 from baselines.ancsh.association import (
     JointSpec,
@@ -20,9 +21,7 @@ from baselines.associated_points.model import (
 )
 from baselines.cart.config import recipe as cart_recipe
 from baselines.common.train_data import TrainData
-from baselines.common.training import Stage, run_stage
-from cartbench.harness import predict, train
-from cartbench.predictions.validate import validate
+from cartbench.harness import train
 
 TINY = {"recipe": "tiny", "seg_steps": 15, "head_steps": 15, "num_threads": 1}
 
@@ -82,11 +81,8 @@ def test_association_loss_falls_when_overfitting(tiny_split):
     batch = add_association_targets(data, data.batch(data.rows[:4]), 0.1)
     assert (batch.extra["heat"] > 0).any()
     net = AssociatedPointsNet(cart_recipe("tiny").artnet, data.K)
-    res = run_stage("overfit", Stage(30, 4, 3e-3), net.parameters(), iter([batch] * 30),
-                    lambda b: ap_loss(net, b))
-    assert res.last["total"] < 0.7 * res.first["total"]
-    assert res.last["heat"] < res.first["heat"]
-    assert res.last["motion"] < res.first["motion"]
+    res = overfit(net.parameters(), batch, lambda b: ap_loss(net, b))
+    assert_losses_fall(res, ("heat", "motion"))
 
 
 def test_train_shares_a_segnet_and_predicts_a_valid_file(tiny_split, tmp_path):
@@ -100,10 +96,7 @@ def test_train_shares_a_segnet_and_predicts_a_valid_file(tiny_split, tmp_path):
     for k, v in sd["segnet"].items():
         assert torch.equal(v, ap["segnet"][k]), k
     out = tmp_path / "pred.h5"
-    predict("associated-points", tiny_split["test"], out, checkpoint=tmp_path / "ap",
-            progress=False)
-    rep = validate(out, tiny_split["test"])
-    assert rep.ok, rep.format()
+    rep = predict_valid_file("associated-points", tiny_split["test"], out, tmp_path / "ap")
     assert rep.num_samples == 4 and rep.num_commands == 4
     from cartbench.predictions.reader import open_predictions
 

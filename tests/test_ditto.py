@@ -6,15 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from baseline_checks import assert_losses_fall, overfit, predict_valid_file
 
 from baselines.cart.config import recipe as cart_recipe
 from baselines.common.train_data import TrainData
-from baselines.common.training import Stage, run_stage
 from baselines.ditto.model import DittoNet, add_pair_targets, ditto_loss
 from cartbench.errors import CartbenchError
-from cartbench.harness import predict, train
+from cartbench.harness import train
 from cartbench.predictions.reader import open_predictions
-from cartbench.predictions.validate import validate
 
 
 def _toy_pairs(rng: np.random.Generator, b: int, n: int = 256):
@@ -88,11 +87,8 @@ def test_ditto_loss_falls_when_overfitting(tiny_split):
     batch = add_pair_targets(data.batch(data.rows[:4]))
     assert batch.extra["mobile"].any()
     net = DittoNet(cart_recipe("tiny").artnet, attention_points=64)
-    res = run_stage("overfit", Stage(30, 4, 3e-3), net.parameters(), iter([batch] * 30),
-                    lambda b: ditto_loss(net, b))
-    assert res.last["total"] < 0.7 * res.first["total"]
-    assert res.last["segmentation"] < res.first["segmentation"]
-    assert res.last["motion"] < res.first["motion"]
+    res = overfit(net.parameters(), batch, lambda b: ditto_loss(net, b))
+    assert_losses_fall(res, ("segmentation", "motion"))
 
 
 def test_train_and_predict_write_a_valid_file(tiny_split, tmp_path):
@@ -100,9 +96,7 @@ def test_train_and_predict_write_a_valid_file(tiny_split, tmp_path):
     r = train("ditto", tiny_split["train"], None, tmp_path / "run", config=cfg, progress=False)
     assert r.final.meta["step"] == 15
     out = tmp_path / "pred.h5"
-    predict("ditto", tiny_split["test"], out, checkpoint=tmp_path / "run", progress=False)
-    rep = validate(out, tiny_split["test"])
-    assert rep.ok, rep.format()
+    predict_valid_file("ditto", tiny_split["test"], out, tmp_path / "run")
     with open_predictions(out) as f:
         assert len(f.sample_ids) == 4
         for sid in f.sample_ids:

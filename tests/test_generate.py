@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 import trimesh
+from small_configs import SMALL_CLOUDS, small_config
 
 from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 from generators.articulation import make_transform, rotation_about_axis
-from generators.config import GeneratorConfig, preset
+from generators.config import GeneratorConfig
 from generators.loaders import load_object
 from generators.pipeline import generate
 
@@ -21,15 +23,7 @@ CATS = ("cabinet", "storage", "laptop")
 
 
 def tiny_config(**changes) -> GeneratorConfig:
-    base = preset("demo").replace(
-        categories=CATS,
-        num_points=256,
-        min_part_points=16,
-        samples={"train": 3, "val": 1, "test": 2},
-        library_per_category=3,
-        samples_per_shard=2,
-    )
-    return base.replace(**changes) if changes else base
+    return small_config(CATS, 3, 1, 2, **{**SMALL_CLOUDS, "samples_per_shard": 2, **changes})
 
 
 @pytest.fixture(scope="module")
@@ -148,10 +142,19 @@ def test_labels_agree_with_the_geometry(generated_on_each_track):
     assert checked_motion == 3 * len(CATS)
 
 
+def _file_bytes_differ(a: Path, b: Path) -> list[str]:
+    return [
+        name
+        for name in ("train.h5", "val.h5", "test.h5", "test_public.h5", "test_private.h5")
+        if (a / name).read_bytes() != (b / name).read_bytes()
+    ]
+
+
 def test_same_config_same_bytes_and_workers_do_not_matter(generated, tmp_path):
     out, _ = generated
     again = tmp_path / "again"
     generate(tiny_config(), again, workers=2, progress=False)
+    assert _file_bytes_differ(out, again) == []
     for split in ("train", "val", "test", "test_public"):
         with h5py.File(out / f"{split}.h5") as a, h5py.File(again / f"{split}.h5") as b:
             assert a.attrs["fingerprint"] == b.attrs["fingerprint"]
@@ -160,6 +163,16 @@ def test_same_config_same_bytes_and_workers_do_not_matter(generated, tmp_path):
                     va, vb = a[f"{group}/{key}"][()], b[f"{group}/{key}"][()]
                     nan = va.dtype.kind == "f"
                     assert va.dtype == vb.dtype and np.array_equal(va, vb, equal_nan=nan), key
+
+
+def test_bytes_do_not_depend_on_what_the_process_wrote_before(tmp_path):
+    """Two runs of one configuration in a process that first wrote another configuration."""
+    cats = ("cabinet", "laptop")
+    generate(tiny_config(), tmp_path / "all", progress=False)
+    generate(tiny_config(track="rotated", categories=cats), tmp_path / "rotated", progress=False)
+    for name in ("first", "second"):
+        generate(tiny_config(categories=cats), tmp_path / name, progress=False)
+    assert _file_bytes_differ(tmp_path / "first", tmp_path / "second") == []
 
 
 def test_another_seed_gives_other_samples(generated, tmp_path):
@@ -215,7 +228,7 @@ def test_points_are_not_in_the_renderers_pixel_order(generated):
 
 
 def test_a_config_of_another_generator_version_is_refused(tmp_path):
-    with pytest.raises(CartbenchError, match="expected a configuration for cartbench-gen/4.*"
+    with pytest.raises(CartbenchError, match="expected a configuration for cartbench-gen/5.*"
                                              "cartbench-gen/2"):
         generate(tiny_config(generator_id="cartbench-gen/2"), tmp_path / "o", progress=False)
 

@@ -5,42 +5,27 @@ from __future__ import annotations
 import json
 
 import numpy as np
+from motion_learners import PrismaticMotionLearner
 
 from cartbench.demo import run_methods
-from cartbench.predictions.writer import CommandPrediction
-from cartbench.predictor import Predictor, SamplePredictionOut
 
 
-class DemoLearner(Predictor):
+class DemoLearner(PrismaticMotionLearner):
     """Registered, trainable, with a demo recipe: the demo must train it, then predict."""
 
     name = "test-demo-learner"
     summary = "learns the mean prismatic motion (test)"
-    input_kind = "single"
-    trainable = True
     demo_recipe = {"epochs": 1}
-
-    def __init__(self, config=None) -> None:
-        super().__init__(config)
-        self.mean = 0.0
 
     def fit(self, train_path, val_path, run):
         from cartbench.data import open_split
 
         with open_split(train_path) as f:
-            self.mean = float(np.mean(f.table("commands")["motion"]))
+            self.state = float(np.mean(f.table("commands")["motion"]))
         run.log(1, 1, loss=0.0)
 
-    def save(self, path):
-        (path / "mean.json").write_text(json.dumps(self.mean))
-
-    def load(self, path):
-        self.mean = json.loads((path / "mean.json").read_text())
-
-    def predict(self, sample):
-        return SamplePredictionOut(np.zeros(sample.num_points, np.int16),
-                                   [CommandPrediction("prismatic", [1.0, 0, 0], None, self.mean)
-                                    for _ in sample.commands])
+    def motion_for(self, command):
+        return self.state
 
 
 class NotReady(DemoLearner):
@@ -56,7 +41,7 @@ def test_run_methods(tiny_split, tmp_path, capsys):
     assert sorted(results) == ["geometric", "oracle", "test-demo-learner"]
     assert "skip test-not-ready: learns, no checkpoint" in out
     # A method trained here by its demo recipe is marked as such in the summary and footnoted.
-    assert "test-demo-learner *" in out and "not the method's accuracy" in out
+    assert "test-demo-learner *" in out and "fewer steps than its default recipe" in out
     assert "=== oracle (oracle) ===" in out
     assert "Table 1 (canonical track): articulation errors" in out
     assert "Table 2 (canonical track): part segmentation" in out

@@ -72,6 +72,47 @@ def test_interrupted_run_resumes_to_the_same_arrays(tiny_split, tmp_path):
     assert validate(out, data).ok
 
 
+def test_each_prediction_is_checked_once(tiny_split, tmp_path, monkeypatch):
+    """The worker checks each answer; assembling the file from the shards checks none again."""
+    import importlib
+
+    from cartbench.predictions import writer
+
+    predict_module = importlib.import_module("cartbench.harness.predict")
+
+    calls = []
+    real = writer.check_sample
+
+    def counting(sample_id, *args, **kwargs):
+        calls.append(sample_id)
+        return real(sample_id, *args, **kwargs)
+
+    monkeypatch.setattr(predict_module, "check_sample", counting)
+    monkeypatch.setattr(writer, "check_sample", counting)
+    data = tiny_split["train"]  # 8 samples
+    out = tmp_path / "p.h5"
+    predict(Flaky(), data, out, chunk_size=3, batch_size=2, seed=3, progress=False)
+    with open_split(data) as f:
+        assert calls == f.sample_ids
+    assert validate(out, data).ok
+
+
+def test_a_bad_answer_is_refused_in_the_worker(tiny_split, tmp_path):
+    class BadCloud(Flaky, register=False):
+        name = "test-bad-cloud"
+
+        def predict(self, sample):
+            good = super().predict(sample)
+            return SamplePredictionOut(good.point_part, good.commands,
+                                       manipulated_points=np.zeros((3, 3)))
+
+    out = tmp_path / "p.h5"
+    with pytest.raises(DataFormatError, match=r"method 'test-bad-cloud', sample .*: expected "
+                       r"manipulated_points of shape \(\d+, 3\), got \(3, 3\)"):
+        predict(BadCloud(), tiny_split["train"], out, chunk_size=2, progress=False)
+    assert not out.exists() and not list(work_dir(out).glob("chunk-*.npz"))
+
+
 def test_other_settings_discard_old_shards(tiny_split, tmp_path):
     data = tiny_split["train"]
     out = tmp_path / "p.h5"

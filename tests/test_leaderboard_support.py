@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import secrets
+import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -115,9 +116,25 @@ def database(kind: str, tmp: Path):
     try:
         yield sa.engine.make_url(admin).set(database=name).render_as_string(hide_password=False)
     finally:
-        with eng.connect() as c:
-            c.execute(sa.text(f"DROP DATABASE IF EXISTS {name} WITH (FORCE)"))
+        _drop_database(eng, name)
         eng.dispose()
+
+
+def _drop_database(eng, name: str, tries: int = 10) -> None:
+    """Drop the test database ``name``. An autovacuum worker on it can make ``WITH (FORCE)``
+    fail for a role without ``pg_signal_backend`` (.ci/run grants it); such a worker leaves
+    within moments, so the drop is tried again."""
+    import sqlalchemy as sa
+
+    for attempt in range(tries):
+        try:
+            with eng.connect() as c:
+                c.execute(sa.text(f"DROP DATABASE IF EXISTS {name} WITH (FORCE)"))
+            return
+        except sa.exc.DBAPIError:
+            if attempt == tries - 1:
+                raise
+            time.sleep(0.5)
 
 
 @pytest.fixture(params=DATABASES)

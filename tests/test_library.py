@@ -79,7 +79,14 @@ def test_thirty_distinct_instances(category):
         assert s.parts, s.object_id
         for piece in s.all_pieces():
             assert piece.mesh.is_watertight and piece.mesh.is_volume, (s.object_id, piece.node)
-            assert len(piece.mesh.faces) <= 48  # a box is 12 triangles, a 12-sided cylinder 48
+            faces = len(piece.mesh.faces)
+            if piece.kind == "box":
+                assert faces == 12, (s.object_id, piece.node)
+            elif piece.kind == "cylinder":
+                assert faces == 48, (s.object_id, piece.node)  # 12-sided, capped
+            else:  # bevelled slabs, tapered legs, extruded profiles: convex hulls
+                assert piece.kind == "convex" and piece.mesh.is_convex, (s.object_id, piece.node)
+                assert 12 <= faces <= 48, (s.object_id, piece.node, faces)
 
 
 def test_part_counts_cover_table_1_columns():
@@ -94,6 +101,7 @@ def test_part_counts_cover_table_1_columns():
     for c in ("oven", "laptop", "eyeglasses", "microwave", "fridge", "stapler"):
         assert kinds[c]["prismatic"] == 0 and kinds[c]["revolute"] >= 30, c
     assert kinds["eyeglasses"]["revolute"] == 60  # two temples each
+    assert kinds["stapler"]["revolute"] == 60  # arm and base plate each
 
 
 _RANGE_DEG = {
@@ -130,7 +138,43 @@ def test_hinge_sides_and_handle_styles_vary():
     assert seen("cabinet", "handle") == seen("storage", "handle") == {"bar", "flat_bar", "knob",
                                                                       "none"}
     assert seen("fridge", "layout") == {"single", "stacked", "side_by_side"}
-    assert seen("table", "layout") == {"drawers", "door", "both"}
+    assert seen("table", "layout") == {"drawers", "door", "both", "pedestal"}
+    assert seen("table", "legs") == {"box", "round", "tapered"}
+    assert seen("cabinet", "layout") == {"doors", "grid", "flap_doors", "drawers_doors", "flap",
+                                          "flaps"}
+    assert seen("cabinet", "panel") == {"flat", "raised"}
+
+
+def test_convex_pieces_know_their_inside():
+    """A convex piece's plane test agrees with a Delaunay triangulation of its vertices."""
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(0)
+    pieces = [p for c in ("cabinet", "table", "laptop", "stapler") for i in range(6)
+              for p in make_object(c, i, 0).all_pieces() if p.kind == "convex"]
+    assert len(pieces) > 10
+    for piece in pieces:
+        lo, hi = piece.mesh.bounds
+        pts = rng.uniform(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo), size=(400, 3))
+        inside = Delaunay(piece.mesh.vertices).find_simplex(pts) >= 0
+        assert inside.any() and not inside.all(), piece.node
+        np.testing.assert_array_equal(piece.contains(pts, 0.0), inside)
+        assert not piece.contains(pts, 1.0).any()  # a margin larger than the piece
+
+
+def test_stapler_arm_and_base_plate_never_meet():
+    """The arm lifts about the post's top, the plate swings down about its bottom: at any two
+    angles the arm stays above the plate."""
+    for i in range(30):
+        spec = make_object("stapler", i, 0)
+        arm, plate = spec.parts
+        assert (arm.semantic, plate.semantic) == ("lid", "base")
+        assert arm.origin[1] > plate.origin[1] and arm.origin[2] == plate.origin[2]
+        arm_pts, plate_pts = _surface_points(arm.pieces, 40), _surface_points(plate.pieces, 40)
+        for qa in np.linspace(0.0, arm.upper_joint, 4):
+            lowest = _move(arm, arm_pts, qa)[:, 1].min()
+            for qp in np.linspace(0.0, plate.upper_joint, 4):
+                assert _move(plate, plate_pts, qp)[:, 1].max() < lowest, (spec.object_id, qa, qp)
 
 
 def test_handles_belong_to_their_part():
@@ -143,7 +187,7 @@ def test_handles_belong_to_their_part():
 # ---- the files on disk -------------------------------------------------------------------------
 def test_manifest_lists_every_object(library):
     manifest = json.loads((library / "manifest.json").read_text())
-    assert manifest["generator_version"] == "cartbench-library/1"
+    assert manifest["generator_version"] == "cartbench-library/2"
     assert manifest["categories"] == list(CATEGORIES)
     assert len(manifest["objects"]) == N_DISK * len(CATEGORIES)
     for entry in manifest["objects"]:

@@ -60,6 +60,46 @@ def _fmt(v) -> str:
     return " ".join(f"{float(x):.17g}" for x in v)
 
 
+def _child_joint(link: PMLink, origin: np.ndarray) -> tuple[list[str], dict]:
+    """The URDF joint lines of a non-root link (``origin`` from its parent link) and its
+    annotation ``jointData``; the flip rule (``b < a``) reverses the axis and the limits."""
+    limit = {"a": link.a, "b": link.b, "noLimit": link.no_limit}
+    if link.rotates:
+        limit.update(rotates=True, noRotationLimit=True, rotationLimit=0)
+    joint_data = {"axis": {"origin": list(link.origin), "direction": list(link.direction)},
+                  "limit": limit}
+    flipped = link.b < link.a
+    axis = -np.array(link.direction, float) if flipped else np.array(link.direction, float)
+    lo, hi = (-link.a, -link.b) if flipped else (link.a, link.b)
+    if link.joint == "hinge":
+        lo, hi = math.radians(lo), math.radians(hi)
+    parent = f'    <parent link="link_{link.parent}"/>'
+    if link.joint in ("free", "heavy", "static"):
+        return [f'  <joint name="joint_{link.id}" type="fixed">',
+                f'    <origin xyz="{_fmt(origin)}"/>',
+                f'    <child link="link_{link.id}"/>', parent, '  </joint>'], joint_data
+    if link.joint == "slider" and link.rotates:
+        return [f'  <link name="link_{link.id}_helper"/>',
+                f'  <joint name="joint_{link.id}" type="prismatic">',
+                f'    <origin xyz="{_fmt(origin)}"/>', f'    <axis xyz="{_fmt(axis)}"/>',
+                f'    <child link="link_{link.id}_helper"/>', parent,
+                f'    <limit lower="{lo!r}" upper="{hi!r}"/>', '  </joint>',
+                f'  <joint name="joint_{link.id}_helper" type="continuous">',
+                '    <origin xyz="0 0 0"/>', f'    <axis xyz="{_fmt(axis)}"/>',
+                f'    <child link="link_{link.id}"/>',
+                f'    <parent link="link_{link.id}_helper"/>', '  </joint>'], joint_data
+    if link.joint == "hinge":
+        jtype = "continuous" if link.no_limit else "revolute"
+    else:
+        jtype = "prismatic"
+    lines = [f'  <joint name="joint_{link.id}" type="{jtype}">',
+             f'    <origin xyz="{_fmt(origin)}"/>', f'    <axis xyz="{_fmt(axis)}"/>',
+             f'    <child link="link_{link.id}"/>', parent]
+    if jtype != "continuous":
+        lines.append(f'    <limit lower="{lo!r}" upper="{hi!r}"/>')
+    return [*lines, '  </joint>'], joint_data
+
+
 def write_pm_object(
     folder: Path,
     links: list[PMLink],
@@ -96,46 +136,9 @@ def write_pm_object(
                      f'    <child link="link_{link.id}"/>', '    <parent link="base"/>',
                      '  </joint>']
         else:
-            parent_sum = cumulative(by_id[link.parent])
-            origin = here - parent_sum
-            limit = {"a": link.a, "b": link.b, "noLimit": link.no_limit}
-            if link.rotates:
-                limit.update(rotates=True, noRotationLimit=True, rotationLimit=0)
-            entry["jointData"] = {"axis": {"origin": list(link.origin),
-                                           "direction": list(link.direction)}, "limit": limit}
-            flipped = link.b < link.a
-            axis = -np.array(link.direction, float) if flipped else np.array(link.direction, float)
-            lo, hi = (-link.a, -link.b) if flipped else (link.a, link.b)
-            if link.joint == "hinge":
-                lo, hi = math.radians(lo), math.radians(hi)
-            if link.joint in ("free", "heavy", "static"):
-                body += [f'  <joint name="joint_{link.id}" type="fixed">',
-                         f'    <origin xyz="{_fmt(origin)}"/>',
-                         f'    <child link="link_{link.id}"/>',
-                         f'    <parent link="link_{link.parent}"/>', '  </joint>']
-            elif link.joint == "slider" and link.rotates:
-                body += [f'  <link name="link_{link.id}_helper"/>',
-                         f'  <joint name="joint_{link.id}" type="prismatic">',
-                         f'    <origin xyz="{_fmt(origin)}"/>', f'    <axis xyz="{_fmt(axis)}"/>',
-                         f'    <child link="link_{link.id}_helper"/>',
-                         f'    <parent link="link_{link.parent}"/>',
-                         f'    <limit lower="{lo!r}" upper="{hi!r}"/>', '  </joint>',
-                         f'  <joint name="joint_{link.id}_helper" type="continuous">',
-                         '    <origin xyz="0 0 0"/>', f'    <axis xyz="{_fmt(axis)}"/>',
-                         f'    <child link="link_{link.id}"/>',
-                         f'    <parent link="link_{link.id}_helper"/>', '  </joint>']
-            else:
-                if link.joint == "hinge":
-                    jtype = "continuous" if link.no_limit else "revolute"
-                else:
-                    jtype = "prismatic"
-                body += [f'  <joint name="joint_{link.id}" type="{jtype}">',
-                         f'    <origin xyz="{_fmt(origin)}"/>', f'    <axis xyz="{_fmt(axis)}"/>',
-                         f'    <child link="link_{link.id}"/>',
-                         f'    <parent link="link_{link.parent}"/>']
-                if jtype != "continuous":
-                    body.append(f'    <limit lower="{lo!r}" upper="{hi!r}"/>')
-                body.append('  </joint>')
+            origin = here - cumulative(by_id[link.parent])
+            joint_xml, entry["jointData"] = _child_joint(link, origin)
+            body += joint_xml
         annotation.append(entry)
     body.append("</robot>")
     text = "\n".join(body) + "\n"

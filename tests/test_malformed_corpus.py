@@ -9,12 +9,14 @@ scored with finite numbers and the documented penalties. The data cases run ``ca
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
+from synthetic_files import N, write_synthetic_files
+from synthetic_files import edited_copy as _copy
+from synthetic_files import replace_dataset as _replace
 
 from cartbench.cli.main import main
 from cartbench.data.schema import TABLES, included
@@ -24,26 +26,10 @@ from cartbench.evaluation.report import render_text
 from cartbench.predictions import CommandPrediction, PredictionWriter
 from cartbench.predictions.schema import GROUPS, ROOT_ATTRS
 
-sys.path.insert(0, str(Path(__file__).parent / "golden"))
-from synthetic import noisy_predict, write_split  # noqa: E402
-
-N = 16
-
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
-    d = tmp_path_factory.mktemp("corpus")
-    data = write_split(d / "data.h5", per_category=2, n=N)
-    public = write_split(d / "public.h5", per_category=2, n=N, kind="public")
-    pred = noisy_predict(data, d / "pred.h5", skip=-1, nan_every=0)
-    return {"data": data, "public": public, "pred": pred, "dir": d}
-
-
-def _copy(src: Path, dst: Path, edit) -> Path:
-    dst.write_bytes(src.read_bytes())
-    with h5py.File(dst, "a") as f:
-        edit(f)
-    return dst
+    return write_synthetic_files(tmp_path_factory.mktemp("corpus"))
 
 
 def _cli(capsys, *argv) -> tuple[int, str]:
@@ -52,11 +38,6 @@ def _cli(capsys, *argv) -> tuple[int, str]:
     text = out.out + out.err
     assert "Traceback" not in text
     return rc, text
-
-
-def _replace(f, key, value, **kw):
-    del f[key]
-    f.create_dataset(key, data=value, **kw)
 
 
 def _external_missing(f, key):
@@ -86,6 +67,12 @@ def _set(key, fn):
     return edit
 
 
+def _cell(name, key, index, value, field=None):
+    """A case: the dataset ``key`` with ``value`` at ``index``, refused naming ``field`` (the
+    dataset itself unless given)."""
+    return name, _set(key, lambda v: v.__setitem__(index, value)), field or key
+
+
 def _attr(name, value):
     def edit(f):
         f.attrs[name] = value
@@ -107,6 +94,17 @@ def _del_attr(name):
     return edit
 
 
+def _missing_or_misshaped(key):
+    """The dataset ``key`` deleted, an external link to a missing file, a soft link to
+    nowhere, or given an extra dimension: each refused naming ``key``."""
+    return [
+        (f"del-{key}", lambda f: f.__delitem__(key), key),
+        (f"extlink-{key}", lambda f: _external_missing(f, key), key),
+        (f"softlink-{key}", lambda f: _soft(f, key), key),
+        (f"shape-{key}", lambda f: _extra_dim(f, key), key),
+    ]
+
+
 # ---- data files ---------------------------------------------------------------------------
 def _data_field_cases():
     cases = []
@@ -115,11 +113,7 @@ def _data_field_cases():
             if not included(fld, "full", False):
                 continue
             key = f"{table}/{fld.name}"
-            cases.append((f"del-{key}", (lambda k: lambda f: f.__delitem__(k))(key), key))
-            cases.append((f"extlink-{key}", (lambda k: lambda f: _external_missing(f, k))(key),
-                          key))
-            cases.append((f"softlink-{key}", (lambda k: lambda f: _soft(f, k))(key), key))
-            cases.append((f"shape-{key}", (lambda k: lambda f: _extra_dim(f, k))(key), key))
+            cases += _missing_or_misshaped(key)
     return cases
 
 
@@ -141,66 +135,43 @@ DATA_CONTENT_CASES = [
     ("generator_config-deep", _attr("generator_config", "[" * 100000 + "]" * 100000),
      "generator_config"),
     ("track-other", _attr("track", "sideways"), "track"),
-    ("cmd-sample_row-neg", _set("commands/sample_row", lambda v: v.__setitem__(0, -1)),
-     "commands/sample_row"),
-    ("cmd-sample_row-huge", _set("commands/sample_row", lambda v: v.__setitem__(0, 10**6)),
-     "commands/sample_row"),
-    ("cmd-point_index-5000", _set("commands/point_index", lambda v: v.__setitem__(0, 5000)),
-     "commands/point_index"),
-    ("cmd-point_index-neg", _set("commands/point_index", lambda v: v.__setitem__(0, -1)),
-     "commands/point_index"),
-    ("cmd-point_index-off-part", _set("commands/point_index", lambda v: v.__setitem__(0, 0)),
-     "commands/point_index"),
-    ("cmd-joint_type-5", _set("commands/joint_type", lambda v: v.__setitem__(0, 5)),
-     "commands/joint_type"),
-    ("part-joint_type-5", _set("parts/joint_type", lambda v: v.__setitem__(0, 5)),
-     "parts/joint_type"),
-    ("point_part-neg", _set("samples/point_part", lambda v: v.__setitem__((0, 0), -5)),
-     "samples/point_part"),
-    ("point_part-30000", _set("samples/point_part", lambda v: v.__setitem__((0, 0), 30000)),
-     "samples/point_part"),
-    ("point_part-unknown", _set("samples/point_part", lambda v: v.__setitem__((0, 0), 7)),
-     "samples/point_part"),
-    ("points-nan", _set("samples/points", lambda v: v.__setitem__((1, 2, 0), np.nan)),
-     "samples/points"),
-    ("points-inf", _set("samples/points", lambda v: v.__setitem__((1, 2, 0), np.inf)),
-     "samples/points"),
-    ("points-far", _set("samples/points", lambda v: v.__setitem__((1, 2, 0), 1e30)),
-     "samples/points"),
-    ("cmd-axis-nan", _set("commands/axis", lambda v: v.__setitem__(0, np.nan)), "commands/axis"),
-    ("cmd-axis-zero", _set("commands/axis", lambda v: v.__setitem__(0, 0.0)), "commands/axis"),
-    ("cmd-axis-long", _set("commands/axis", lambda v: v.__setitem__(0, 3.0)), "commands/axis"),
-    ("part-axis-nan", _set("parts/axis", lambda v: v.__setitem__(0, np.nan)), "parts/axis"),
-    ("cmd-pivot-nan-revolute", _set("commands/pivot", lambda v: v.__setitem__(0, np.nan)),
-     "commands/pivot"),
-    ("cmd-motion-nan", _set("commands/motion", lambda v: v.__setitem__(0, np.nan)),
-     "commands/motion"),
-    ("cmd-motion-inf", _set("commands/motion", lambda v: v.__setitem__(0, np.inf)),
-     "commands/motion"),
-    ("cmd-part_id-30000", _set("commands/part_id", lambda v: v.__setitem__(0, 30000)),
-     "commands/part_id"),
-    ("cmd-part_id-zero", _set("commands/part_id", lambda v: v.__setitem__(0, 0)),
-     "commands/part_id"),
+    _cell("cmd-sample_row-neg", "commands/sample_row", 0, -1),
+    _cell("cmd-sample_row-huge", "commands/sample_row", 0, 10**6),
+    _cell("cmd-point_index-5000", "commands/point_index", 0, 5000),
+    _cell("cmd-point_index-neg", "commands/point_index", 0, -1),
+    _cell("cmd-point_index-off-part", "commands/point_index", 0, 0),
+    _cell("cmd-joint_type-5", "commands/joint_type", 0, 5),
+    _cell("part-joint_type-5", "parts/joint_type", 0, 5),
+    _cell("point_part-neg", "samples/point_part", (0, 0), -5),
+    _cell("point_part-30000", "samples/point_part", (0, 0), 30000),
+    _cell("point_part-unknown", "samples/point_part", (0, 0), 7),
+    _cell("points-nan", "samples/points", (1, 2, 0), np.nan),
+    _cell("points-inf", "samples/points", (1, 2, 0), np.inf),
+    _cell("points-far", "samples/points", (1, 2, 0), 1e30),
+    _cell("cmd-axis-nan", "commands/axis", 0, np.nan),
+    _cell("cmd-axis-zero", "commands/axis", 0, 0.0),
+    _cell("cmd-axis-long", "commands/axis", 0, 3.0),
+    _cell("part-axis-nan", "parts/axis", 0, np.nan),
+    _cell("cmd-pivot-nan-revolute", "commands/pivot", 0, np.nan),
+    _cell("cmd-motion-nan", "commands/motion", 0, np.nan),
+    _cell("cmd-motion-inf", "commands/motion", 0, np.inf),
+    _cell("cmd-part_id-30000", "commands/part_id", 0, 30000),
+    _cell("cmd-part_id-zero", "commands/part_id", 0, 0),
     ("part-part_id-dup", _set("parts/part_id", lambda v: v.__setitem__(1, v[0])),
      "parts/part_id"),
-    ("part-q_open-nan", _set("parts/q_open", lambda v: v.__setitem__(0, np.nan)), "parts/q_open"),
-    ("cmd-target_node-9", _set("commands/target_node", lambda v: v.__setitem__(0, 9)),
-     "commands/target_node"),
-    ("cmd-target_state-nan", _set("commands/target_state", lambda v: v.__setitem__(0, np.nan)),
-     "commands/target_state"),
+    _cell("part-q_open-nan", "parts/q_open", 0, np.nan),
+    _cell("cmd-target_node-9", "commands/target_node", 0, 9),
+    _cell("cmd-target_state-nan", "commands/target_state", 0, np.nan),
     ("command_start-shift", _set("samples/command_start", lambda v: v.__setitem__(1, v[1] + 1)),
      "samples/command_start"),
-    ("command_count-neg", _set("samples/command_count", lambda v: v.__setitem__(0, -1)),
-     "samples/command_count"),
-    ("command_count-zero", _set("samples/command_count", lambda v: v.__setitem__(-1, 0)),
-     "commands/"),
+    _cell("command_count-neg", "samples/command_count", 0, -1),
+    _cell("command_count-zero", "samples/command_count", -1, 0, field="commands/"),
     ("part_start-shift", _set("samples/part_start", lambda v: v.__setitem__(1, v[1] + 5)),
      "samples/part_start"),
-    ("part-sample_row-neg", _set("parts/sample_row", lambda v: v.__setitem__(0, -1)),
-     "parts/sample_row"),
+    _cell("part-sample_row-neg", "parts/sample_row", 0, -1),
     ("duplicate-ids", _set("samples/sample_id", lambda v: v.__setitem__(1, v[0])),
      "samples/sample_id"),
-    ("empty-id", _set("samples/sample_id", lambda v: v.__setitem__(1, "")), "samples/sample_id"),
+    _cell("empty-id", "samples/sample_id", 1, ""),
     ("ids-bad-utf8", lambda f: _replace(f, "samples/sample_id",
                                         np.array([b"\xff\xfe"] * f.attrs["num_samples"], "S8")),
      "samples/sample_id"),
@@ -241,11 +212,7 @@ def _pred_field_cases():
     for group, fields in GROUPS.items():
         for fld in fields:
             key = f"{group}/{fld.name}"
-            cases.append((f"del-{key}", (lambda k: lambda f: f.__delitem__(k))(key), key))
-            cases.append((f"extlink-{key}", (lambda k: lambda f: _external_missing(f, k))(key),
-                          key))
-            cases.append((f"softlink-{key}", (lambda k: lambda f: _soft(f, k))(key), key))
-            cases.append((f"shape-{key}", (lambda k: lambda f: _extra_dim(f, k))(key), key))
+            cases += _missing_or_misshaped(key)
             cases.append((f"strings-{key}", (lambda k: lambda f: _replace(
                 f, k, np.array(["x"] * len(f[k]), dtype=h5py.string_dtype())))(key), key)
                 if fld.kinds != "S" else
@@ -285,27 +252,18 @@ def _pred_attr_cases():
 
 
 PRED_CONTENT_CASES = [
-    ("cmd-sample_row-neg", _set("commands/sample_row", lambda v: v.__setitem__(0, -1)),
-     "commands/sample_row"),
-    ("cmd-sample_row-huge", _set("commands/sample_row", lambda v: v.__setitem__(0, 10**6)),
-     "commands/sample_row"),
-    ("cmd-index-huge", _set("commands/command_index", lambda v: v.__setitem__(0, 99)),
-     "commands/command_index"),
-    ("cmd-joint_type-5", _set("commands/joint_type", lambda v: v.__setitem__(0, 5)),
-     "commands/joint_type"),
-    ("point_part-neg", _set("samples/point_part", lambda v: v.__setitem__((0, 0), -5)),
-     "samples/point_part"),
-    ("part-id-zero", _set("parts/part_id", lambda v: v.__setitem__(0, 0)), "parts/part_id"),
-    ("part-conf-nan", _set("parts/confidence", lambda v: v.__setitem__(0, np.nan)),
-     "parts/confidence"),
-    ("part-sample_row-neg", _set("parts/sample_row", lambda v: v.__setitem__(0, -3)),
-     "parts/sample_row"),
+    _cell("cmd-sample_row-neg", "commands/sample_row", 0, -1),
+    _cell("cmd-sample_row-huge", "commands/sample_row", 0, 10**6),
+    _cell("cmd-index-huge", "commands/command_index", 0, 99),
+    _cell("cmd-joint_type-5", "commands/joint_type", 0, 5),
+    _cell("point_part-neg", "samples/point_part", (0, 0), -5),
+    _cell("part-id-zero", "parts/part_id", 0, 0),
+    _cell("part-conf-nan", "parts/confidence", 0, np.nan),
+    _cell("part-sample_row-neg", "parts/sample_row", 0, -3),
     ("duplicate-ids", _set("samples/sample_id", lambda v: v.__setitem__(1, v[0])),
      "samples/sample_id"),
-    ("unknown-id", _set("samples/sample_id", lambda v: v.__setitem__(1, "nope/0/1")),
-     "samples/sample_id"),
-    ("long-id", _set("samples/sample_id", lambda v: v.__setitem__(1, "x" * 600)),
-     "samples/sample_id"),
+    _cell("unknown-id", "samples/sample_id", 1, "nope/0/1"),
+    _cell("long-id", "samples/sample_id", 1, "x" * 600),
     ("ids-bad-utf8", lambda f: _replace(f, "samples/sample_id",
                                         np.array([b"\xff"] * len(f["samples/sample_id"]), "S4")),
      "samples/sample_id"),

@@ -98,6 +98,28 @@ def test_writer_refuses(tmp_path, data, call, message):
     w.abort()
 
 
+def test_add_checked_writes_what_add_writes(tmp_path, data):
+    """Checking first and writing the checked rows gives the same file as add()."""
+    from cartbench.predictions import check_sample
+
+    with open_split(data) as d:
+        info, ids = d.info, d.sample_ids
+    answers = [
+        (np.arange(16) % 3, [CommandPrediction("revolute", [0, 0, 2], [1, 0, 0], 0.5)],
+         {2: 0.7, 1: 0.1}, np.ones((16, 3))),
+        (np.zeros(16, np.int64), [CommandPrediction(1, [1, 0, 0], None, -0.25)], None, None),
+    ]
+    with PredictionWriter(tmp_path / "add.h5", info, method="m") as w:
+        for sid, answer in zip(ids, answers, strict=True):
+            w.add(sid, *answer)
+    with PredictionWriter(tmp_path / "checked.h5", info, method="m") as w:
+        for sid, answer in zip(ids, answers, strict=True):
+            w.add_checked(check_sample(sid, *answer, num_points=16, where=sid))
+        with pytest.raises(DataFormatError, match="expected each sample once"):
+            w.add_checked(check_sample(ids[0], *answers[0], num_points=16, where=ids[0]))
+    assert (tmp_path / "add.h5").read_bytes() == (tmp_path / "checked.h5").read_bytes()
+
+
 def test_reader_refuses_half_written_and_foreign(tmp_path, data):
     import h5py
 

@@ -207,6 +207,37 @@ def test_links_move_with_the_configuration(cabinet, renderer):
     )
 
 
+def test_pybullet_points_are_its_buffers_back_projected(cabinet):
+    # The view is the segmentation and depth buffers of one getCameraImage call, foreground
+    # pixels in row-major order, depth linearised and back-projected along each pixel's ray.
+    from generators.render.pybullet_renderer import projection_matrix_gl
+
+    cam = front_camera().scaled(0.9)
+    with get_renderer("pybullet").open(cabinet) as scene:
+        view = scene.render(OPEN, cam)
+        p = scene._p
+        _, _, _, depth, seg = p.getCameraImage(
+            cam.width,
+            cam.height,
+            viewMatrix=cam.view_matrix_gl().reshape(-1, order="F").tolist(),
+            projectionMatrix=projection_matrix_gl(cam).reshape(-1, order="F").tolist(),
+            shadow=0,
+            flags=0,
+            renderer=p.ER_TINY_RENDERER,
+            physicsClientId=scene._client,
+        )
+    seg = np.asarray(seg, dtype=np.int64).reshape(cam.height, cam.width)
+    rows, cols = np.nonzero(seg >= 0)
+    d = np.asarray(depth, dtype=np.float64).reshape(cam.height, cam.width)[rows, cols]
+    z = cam.far * cam.near / (cam.far - (cam.far - cam.near) * d)
+    assert len(view) > 1000
+    np.testing.assert_array_equal(view.pixel_rc, np.stack([rows, cols], axis=1))
+    np.testing.assert_array_equal(view.points, cam.backproject(rows, cols, z))
+    names = [view.link_names[i] for i in view.link_index]
+    uid_link = {uid: name for uid, name in scene._bodies}
+    assert names == [uid_link[u] for u in seg[rows, cols]]
+
+
 @pytest.mark.parametrize("renderer", ["pybullet", "raycast", "sapien"])
 def test_single_sided_panel_seen_from_its_back(renderer):
     require_renderer(renderer)

@@ -121,3 +121,17 @@ def test_scaled_camera_sees_the_same_view():
     assert (u2 + 0.5, v2 + 0.5, z2) == pytest.approx((2 * (u + 0.5), 2 * (v + 0.5), z))
     fov = 2 * math.atan(cam.height / 2 / cam.fy)
     assert 2 * math.atan(big.height / 2 / big.fy) == pytest.approx(fov)
+
+
+def test_pixel_rays_are_the_pinhole_formula_bit_for_bit():
+    cam = sample_camera(np.random.default_rng(3), CameraSettings()).scaled(1.37)
+    rows = np.array([0, 5, 17, cam.height - 1, 200])
+    cols = np.array([0, 3, cam.width - 1, 11, 250])
+    by_hand = np.stack(
+        [(cols - cam.cx) / cam.fx, (rows - cam.cy) / cam.fy, np.ones(len(cols))], axis=-1
+    ) @ cam.pose[:3, :3].T
+    np.testing.assert_array_equal(cam.pixel_rays(rows, cols), by_hand)
+    # Row and column arrays broadcast against each other.
+    grid = cam.pixel_rays(rows[:, None], cols[None, :])
+    assert grid.shape == (5, 5, 3)
+    np.testing.assert_array_equal(grid[np.arange(5), np.arange(5)], by_hand)

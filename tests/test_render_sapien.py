@@ -19,8 +19,8 @@ import h5py
 import numpy as np
 import pytest
 from conftest import require_renderer
+from small_configs import small_config
 
-from generators.config import preset
 from generators.library import build_library
 from generators.loaders import load_object
 from generators.pipeline import generate
@@ -85,15 +85,8 @@ def _arrays(path) -> dict[str, np.ndarray]:
 
 
 def _tiny(renderer: str):
-    return preset("demo").replace(
-        categories=("cabinet", "laptop"),
-        num_points=512,
-        min_part_points=16,
-        samples={"train": 3, "val": 1, "test": 1},
-        library_per_category=3,
-        samples_per_shard=3,
-        renderer=renderer,
-    )
+    return small_config(("cabinet", "laptop"), 3, 1, 1, num_points=512, min_part_points=16,
+                        samples_per_shard=3, renderer=renderer)
 
 
 def test_sapien_generation_is_deterministic_and_labels_match_pybullet(tmp_path):

@@ -12,11 +12,14 @@ from cartbench.errors import CartbenchError
 from cartbench.reproduce import (
     TABLE3_METHODS,
     TABLES12_METHODS,
+    _order_sets,
     data_sets,
     evaluate_methods,
     render_tables,
     train_config,
     train_missing,
+    transfer_config,
+    write_beyond_paper,
 )
 
 
@@ -72,3 +75,77 @@ def test_cli_refuses_unknown_tables_before_any_work(tmp_path, capsys):
     assert rc != 0
     assert "expected tables among" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_rotated_and_transfer_sets(tmp_path):
+    rotated, = data_sets(which=("rotated",))
+    assert (rotated.preset, rotated.track, rotated.methods) == ("default", "rotated",
+                                                                 TABLES12_METHODS)
+    with pytest.raises(CartbenchError, match="needs a real-object folder"):
+        data_sets(which=("transfer",))
+    with pytest.raises(CartbenchError, match="no such folder"):
+        data_sets(which=("transfer",), real_root=tmp_path / "missing")
+    sets = _order_sets(data_sets(which=("transfer", "figure7"), real_root=tmp_path))
+    assert [d.name for d in sets] == ["tables12", "figure7", "transfer"]  # its runs come first
+    assert sets[-1].runs_of == "tables12"
+    cfg = transfer_config(tmp_path, "demo")
+    assert (cfg.source, cfg.source_root) == ("partnet-mobility", str(tmp_path.resolve()))
+    assert cfg.samples == {"train": 0, "val": 0, "test": 50}
+    assert set(cfg.all_instances_to["test"]) == set(cfg.categories)
+    assert (cfg.num_points, cfg.K, cfg.track) == (1024, 3, "canonical")  # the base preset's
+
+
+def _report(axis, pos, rev, pri, mAP):
+    return {"table1": {"rows": {"axis_direction_deg": {"avg": axis},
+                                "axis_position_D": {"avg": pos},
+                                "motion": {"avg_revolute": rev, "avg_prismatic": pri}}},
+            "table2": {"rows": {"mAP_pct": {"avg": mAP}}}}
+
+
+def test_beyond_paper_tables_are_ratios_and_point_differences(tmp_path):
+    reports = {"tables12": {"cart": _report(8.0, 0.05, 10.0, 0.2, 70.0),
+                            "ditto": _report(4.0, 0.04, 6.0, None, 60.0)},
+               "transfer": {"cart": _report(12.0, 0.10, 15.0, 0.1, 55.5)}}
+    text = write_beyond_paper(tmp_path, reports)
+    tables = json.loads((tmp_path / "beyond_paper.json").read_text())
+    assert [t["second"] for t in tables] == ["real"]
+    rows = tables[0]["rows"]
+    assert [r["method"] for r in rows] == ["cart"]  # ditto was not scored on real objects
+    cells = rows[0]["cells"]
+    assert cells["axis_direction_deg"] == {"first": 8.0, "second": 12.0, "change": 1.5}
+    assert cells["axis_position_D"]["change"] == pytest.approx(2.0)
+    assert cells["motion_prismatic_D"]["change"] == pytest.approx(0.5)
+    assert cells["mAP_pct"]["change"] == pytest.approx(-14.5)
+    assert "8.00 / 12.00 (x1.50)" in text and "70.0 / 55.5 (-14.5 pt)" in text
+    assert "axis direction (deg)" in text
+    assert "| cart |" in (tmp_path / "beyond_paper.md").read_text()
+    assert write_beyond_paper(tmp_path / "none", {"tables12": reports["tables12"]}) == ""
+
+
+def test_transfer_split_takes_every_object_and_scores_trained_runs(tiny_split, tmp_path):
+    from generators.pipeline import generate
+
+    files = {k: str(v) for k, v in tiny_split.items()}
+    runs = tmp_path / "tables12" / "runs"
+    train_missing(files, ("cart-no-ttsa",), "tiny", runs, progress=False, say=lambda s: None)
+    library = tiny_split["train"].parent / "library" / "partnet-mobility"
+    cfg = transfer_config(library, "demo").replace(categories=("cabinet", "storage"),
+                                                   samples={"train": 0, "val": 0, "test": 6})
+    real = generate(cfg, tmp_path / "transfer" / "data", progress=False).files
+    assert set(real) == {"test", "test_public", "test_private"}
+    from cartbench.data import open_split
+
+    def object_ids(path):
+        with open_split(path) as f:
+            return [s.meta["object_id"] for s in f]
+
+    ids = object_ids(real["test"])
+    assert len(ids) == 12
+    # Every object of the folder is a test object, those the built-in split trains on too.
+    assert set(ids) & set(object_ids(files["train"]))
+    said: list[str] = []
+    results = evaluate_methods(tmp_path / "transfer", real, ("cart-no-ttsa",), runs=runs,
+                               progress=False, say=said.append)
+    assert set(results) == {"cart-no-ttsa"}
+    assert (tmp_path / "transfer" / "reports" / "cart-no-ttsa.json").is_file()
+    assert not (tmp_path / "transfer" / "runs").exists()  # read the tables12 runs, trained none

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 import torch
+from baseline_checks import overfit, predict_valid_file
 
 from baselines.cart.config import recipe as cart_recipe
 from baselines.cart.segnet import SegNet
 from baselines.common.train_data import TrainData, rotate_batch
-from baselines.common.training import Stage, run_stage
 from baselines.state_difference.model import (
     PartHeads,
     heads_loss,
@@ -20,8 +20,7 @@ from baselines.state_difference.model import (
     vote_joint,
 )
 from baselines.state_difference.segstage import seg_step
-from cartbench.harness import predict, train
-from cartbench.predictions.validate import validate
+from cartbench.harness import train
 
 TINY = {"recipe": "tiny", "seg_steps": 15, "head_steps": 15, "num_threads": 1}
 
@@ -91,8 +90,7 @@ def test_rotate_batch_turns_points_axes_and_pivots_together(tiny_split):
 
 
 def _overfit(params, batch, loss_fn, steps=30, lr=3e-3) -> tuple[float, float]:
-    it = iter([batch] * steps)
-    res = run_stage("overfit", Stage(steps, len(batch.rows), lr), params, it, loss_fn)
+    res = overfit(params, batch, loss_fn, steps, lr)
     return res.first["total"], res.last["total"]
 
 
@@ -114,10 +112,7 @@ def test_train_and_predict_write_a_valid_prediction_file(tiny_split, tmp_path):
               progress=False)
     assert r.final.meta["step"] == 30
     out = tmp_path / "pred.h5"
-    predict("state-difference", tiny_split["test"], out, checkpoint=tmp_path / "run",
-            progress=False)
-    rep = validate(out, tiny_split["test"])
-    assert rep.ok, rep.format()
+    rep = predict_valid_file("state-difference", tiny_split["test"], out, tmp_path / "run")
     assert rep.num_samples == 4 and rep.num_commands == 4
 
 
@@ -146,3 +141,23 @@ def test_predict_batch_shapes(tiny_split, tmp_path):
     # Revolute motions are bounded by the 90-degree range, prismatic ones by the range head.
     if c.type_code() == 0:
         assert abs(c.motion) <= math.pi / 2 + 1e-9
+
+
+def test_yaw_augmentation_follows_the_training_track(tiny_split):
+    from types import SimpleNamespace
+
+    from baselines.common.learned import TRACK_YAW_AUGMENT_DEG
+    from baselines.state_difference.method import StateDifferenceMethod as StateDifference
+    from cartbench.errors import CartbenchError
+
+    assert TRACK_YAW_AUGMENT_DEG == {"canonical": 0.0, "rotated": 180.0}
+    data = TrainData(tiny_split["train"])
+    assert data.info.track == "canonical"
+    m = StateDifference({"recipe": "tiny"})
+    assert m.cfg["yaw_augment_deg"] == "track"
+    assert m.yaw_augment_deg(data) == 0.0 and m.cfg["yaw_augment_deg"] == 0.0
+    rotated = SimpleNamespace(info=SimpleNamespace(track="rotated"))
+    assert StateDifference({"recipe": "tiny"}).yaw_augment_deg(rotated) == 180.0
+    assert StateDifference({"recipe": "tiny", "yaw_augment_deg": 45}).yaw_augment_deg(data) == 45
+    with pytest.raises(CartbenchError, match=r"expected yaw_augment_deg in \[0, 180\]"):
+        StateDifference({"recipe": "tiny", "yaw_augment_deg": 270}).yaw_augment_deg(data)

@@ -8,6 +8,8 @@ import shutil
 import h5py
 import numpy as np
 import pytest
+from motion_learners import PrismaticMotionLearner
+from small_configs import SMALL_CLOUDS, small_config
 
 from cartbench.cli.main import main
 from cartbench.data import open_split
@@ -15,8 +17,6 @@ from cartbench.errors import CartbenchError
 from cartbench.evaluation import evaluate
 from cartbench.harness import predict, train
 from cartbench.predictions import validate
-from cartbench.predictions.writer import CommandPrediction
-from cartbench.predictor import Predictor, SamplePredictionOut
 from generators.articulation import rotation_about_axis
 from generators.config import PRESETS, GeneratorConfig, preset
 from generators.loaders import load_object
@@ -26,16 +26,8 @@ CATS = ("cabinet", "storage")
 
 
 def track_config(track: str, **changes) -> GeneratorConfig:
-    base = preset("demo").replace(
-        categories=CATS,
-        num_points=256,
-        min_part_points=16,
-        samples={"train": 8, "val": 2, "test": 2},
-        library_per_category=3,
-        samples_per_shard=8,
-        track=track,
-    )
-    return base.replace(**changes) if changes else base
+    return small_config(CATS, 8, 2, 2, **{**SMALL_CLOUDS, "samples_per_shard": 8,
+                                          "track": track, **changes})
 
 
 @pytest.fixture(scope="module")
@@ -222,33 +214,22 @@ def test_predictions_never_cross_tracks(both_tracks, tmp_path, capsys):
     assert any(m.field == "data_track" and "'canonical'" in m.text for m in out.messages)
 
 
-class MeanNode(Predictor, register=False):
+class MeanNode(PrismaticMotionLearner, register=False):
     """Learns the mean true motion per target node (a test learner)."""
 
     name = "test-mean-node"
     summary = "mean motion per target node"
-    input_kind = "single"
-    trainable = True
 
     def fit(self, train_path, val_path, run):
         with open_split(train_path) as f:
             cmds = f.table("commands")
         nodes = cmds["target_node"].astype(int)
-        self.table = [float(np.mean(cmds["motion"][nodes == k])) if np.any(nodes == k) else 0.0
+        self.state = [float(np.mean(cmds["motion"][nodes == k])) if np.any(nodes == k) else 0.0
                       for k in range(run.train_info.K)]
         run.log(1, 1, loss=0.0)
 
-    def save(self, path):
-        (path / "table.json").write_text(json.dumps(self.table))
-
-    def load(self, path):
-        self.table = json.loads((path / "table.json").read_text())
-
-    def predict(self, sample):
-        return SamplePredictionOut(
-            np.zeros(sample.num_points, np.int16),
-            [CommandPrediction("prismatic", [1.0, 0, 0], None, self.table[c.target_node])
-             for c in sample.commands])
+    def motion_for(self, command):
+        return self.state[command.target_node]
 
 
 def test_a_checkpoint_predicts_only_on_its_own_track_and_K(both_tracks, tmp_path):

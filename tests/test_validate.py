@@ -1,42 +1,25 @@
 """Every validator message, on broken prediction files written here; and ``cartbench validate``."""
 
-import sys
-from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
+from synthetic_files import N, edited_copy, write_synthetic_files
+from synthetic_files import replace_dataset as _replace
 
 from cartbench.cli.main import main
 from cartbench.predictions import validate
 
-sys.path.insert(0, str(Path(__file__).parent / "golden"))
-from synthetic import noisy_predict, write_split  # noqa: E402
-
-N = 16
-
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
-    d = tmp_path_factory.mktemp("v")
-    data = write_split(d / "data.h5", per_category=2, n=N)
-    public = write_split(d / "public.h5", per_category=2, n=N, kind="public")
-    pred = noisy_predict(data, d / "pred.h5", skip=-1, nan_every=0)
-    return data, public, pred
+    made = write_synthetic_files(tmp_path_factory.mktemp("v"))
+    return made["data"], made["public"], made["pred"]
 
 
 def _broken(files, tmp_path, edit):
     data, _, pred = files
-    out = tmp_path / "broken.h5"
-    out.write_bytes(pred.read_bytes())
-    with h5py.File(out, "a") as f:
-        edit(f)
-    return validate(out, data)
-
-
-def _replace(f, key, value, **kw):
-    del f[key]
-    f.create_dataset(key, data=value, **kw)
+    return validate(edited_copy(pred, tmp_path / "broken.h5", edit), data)
 
 
 def _texts(rep):
@@ -46,6 +29,13 @@ def _texts(rep):
 def _has(rep, level, *parts):
     hits = [t for t in _texts(rep) if t.startswith(level) and all(p in t for p in parts)]
     assert hits, f"no {level} with {parts} in {_texts(rep)}"
+
+
+def _refused(files, tmp_path, edit, field, text):
+    """The prediction file broken by ``edit`` is refused with an error naming ``field``."""
+    rep = _broken(files, tmp_path, edit)
+    assert not rep.ok
+    _has(rep, "error", field, text)
 
 
 def test_valid_file_and_public_data(files):
@@ -108,9 +98,7 @@ def test_not_a_file_not_hdf5_truncated(files, tmp_path):
     ],
 )
 def test_attribute_messages(files, tmp_path, edit, field, text):
-    rep = _broken(files, tmp_path, edit)
-    assert not rep.ok
-    _has(rep, "error", field, text)
+    _refused(files, tmp_path, edit, field, text)
 
 
 @pytest.mark.parametrize(
@@ -125,7 +113,7 @@ def test_attribute_messages(files, tmp_path, edit, field, text):
         (
             lambda f: (f.__delitem__("commands/motion"), f.create_group("commands/motion")),
             "commands/motion",
-            "expected a dataset stored in this file, got HardLink",
+            "expected a dataset stored in this file, got Group",
         ),
         (
             lambda f: (
@@ -158,7 +146,7 @@ def test_attribute_messages(files, tmp_path, edit, field, text):
         (
             lambda f: _replace(f, "samples/point_part", np.zeros((4, N + 1), np.int16)),
             "samples/point_part",
-            f"expected shape (rows, {N}) got (4, {N + 1})",
+            f"expected shape (rows, {N}), got (4, {N + 1})",
         ),
         (
             lambda f: _replace(f, "commands/motion", np.zeros(3)),
@@ -178,9 +166,7 @@ def test_attribute_messages(files, tmp_path, edit, field, text):
     ],
 )
 def test_dataset_messages(files, tmp_path, edit, field, text):
-    rep = _broken(files, tmp_path, edit)
-    assert not rep.ok
-    _has(rep, "error", field, text)
+    _refused(files, tmp_path, edit, field, text)
 
 
 def _ids(f):

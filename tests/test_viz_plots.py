@@ -7,23 +7,20 @@ import json
 
 import numpy as np
 import pytest
+from motion_learners import PrismaticMotionLearner
 from test_viz_figure import assert_png_not_blank
 from viz_support import reference_predictions
 
 from cartbench.cli.main import main
 from cartbench.data import open_split
-from cartbench.predictions import CommandPrediction
-from cartbench.predictor import Predictor, SamplePredictionOut
 
 
-class RunningMeanMotion(Predictor, register=False):
+class RunningMeanMotion(PrismaticMotionLearner, register=False):
     """Learns the mean true motion by a running average, logging its distance to the mean of
     the whole training file at every step."""
 
     name = "test-running-mean-motion"
     summary = "test: running mean of the training motions"
-    input_kind = "single"
-    trainable = True
 
     def fit(self, train_path, val_path, run):
         with open_split(train_path) as f:
@@ -32,19 +29,10 @@ class RunningMeanMotion(Predictor, register=False):
         for step, m in enumerate(np.tile(motion, 4), start=1):
             est += (m - est) / step
             run.log(step, 0, gap=abs(est - target), estimate=est)
-        self.estimate = est
+        self.state = est
 
-    def save(self, path):
-        (path / "state.json").write_text(json.dumps({"estimate": self.estimate}))
-
-    def load(self, path):
-        self.estimate = json.loads((path / "state.json").read_text())["estimate"]
-
-    def predict(self, sample):
-        return SamplePredictionOut(
-            np.zeros(sample.num_points, np.int16),
-            [CommandPrediction("prismatic", np.array([1.0, 0, 0]), None, self.estimate)
-             for _ in sample.commands])
+    def motion_for(self, command):
+        return self.state
 
 
 def test_plot_run_draws_the_logged_curves(tiny_split, tmp_path, capsys):

@@ -30,35 +30,27 @@ from baselines.ancsh.naocs import (
     umeyama,
 )
 from baselines.cart.config import recipe as cart_recipe
-from baselines.common.train_data import PRISMATIC, REVOLUTE_RANGE, TrainData, batches
-from baselines.common.training import (
-    Stage,
-    load_state,
-    resolve_config,
-    run_logger,
-    run_stage,
-    save_state,
-    set_threads,
-)
+from baselines.common.learned import LearnedMethod, load_weights
+from baselines.common.train_data import PRISMATIC, REVOLUTE_RANGE, TrainData
+from baselines.common.training import run_logger, run_stage
 from baselines.common.votes import point_nearest_origin
-from baselines.state_difference.method import load_weights
 from baselines.state_difference.model import state_difference_motion
 from cartbench.errors import CartbenchError
 from cartbench.predictions.writer import CommandPrediction
-from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
+from cartbench.predictor import InputSample, SamplePredictionOut
 
 RECIPES: dict[str, dict] = {
     "tiny": {"arch": "tiny", "steps_per_category": 40,
              "batch_size": 4, "lr": 3e-3, "assoc_radius": 0.1, "heat_threshold": 0.3,
-             "min_voters": 16, "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
+             "min_voters": 16, "yaw_augment_deg": "track", "num_threads": 0, "seed": 0},
     # Built-in default: 560 steps per category ran in 5 minutes each on 2 CPU cores, so the
     # five covered categories fit 30 minutes. Fixed in steps (same seed, same weights).
     "default": {"arch": "default", "steps_per_category": 560,
                 "batch_size": 8, "lr": 1e-3, "assoc_radius": 0.1, "heat_threshold": 0.3,
-                "min_voters": 16, "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
+                "min_voters": 16, "yaw_augment_deg": "track", "num_threads": 0, "seed": 0},
     "paper": {"arch": "paper", "steps_per_category": 30000,
               "batch_size": 16, "lr": 1e-3, "assoc_radius": 0.1, "heat_threshold": 0.3,
-              "min_voters": 16, "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
+              "min_voters": 16, "yaw_augment_deg": "track", "num_threads": 0, "seed": 0},
 }
 TUNABLE = ("steps_per_category", "batch_size", "lr", "assoc_radius",
            "heat_threshold", "min_voters", "yaw_augment_deg", "num_threads", "seed")
@@ -84,29 +76,22 @@ def nan_command() -> CommandPrediction:
     return CommandPrediction("revolute", nan3, nan3, float("nan"))
 
 
-class ANCSHMethod(Predictor):
+class ANCSHMethod(LearnedMethod):
     name = "ancsh"
     summary = ("ANCSH* (Li et al. 2020): per-category NPCS/NAOCS + joint association; state "
                "from part poses, motion from the state difference; fixed-structure categories")
-    input_kind = "single"
-    trainable = True
-    data_parallel = True
     default_config = {"recipe": "default", "categories": None, **{k: None for k in TUNABLE}}
-    demo_recipe = {"config": {"recipe": "tiny"}}
+    recipes = RECIPES
 
     def __init__(self, config: dict | None = None) -> None:
         super().__init__(config)
-        self.cfg = resolve_config(self.name, self.config, RECIPES)
         self.artcfg = cart_recipe(self.cfg["arch"]).artnet
         self.nets: dict[str, ANCSHNet] = {}
         self.types: dict[str, list[int]] = {}
-        self.K: int | None = None
-        self.train_log: dict = {}
 
     # ---- learning -------------------------------------------------------------------------
     def fit(self, train_path: Path, val_path: Path | None, run) -> None:
-        set_threads(self.cfg["num_threads"])
-        torch.manual_seed(int(self.cfg["seed"]))
+        self.seed_training()
         everything = TrainData(train_path)
         self.K = everything.K
         structures = fixed_structures(everything)
@@ -122,8 +107,7 @@ class ANCSHMethod(Predictor):
             raise CartbenchError(f"method 'ancsh': no category of {train_path} has a fixed "
                                  "part structure; ANCSH needs one")
         del everything
-        st = Stage(int(self.cfg["steps_per_category"]), int(self.cfg["batch_size"]),
-                   float(self.cfg["lr"]))
+        st = self.stage("steps_per_category", "lr")
         r = float(self.cfg["assoc_radius"])
         dev = self.device
         for ci, (cat, types) in enumerate(structures.items()):
@@ -132,10 +116,9 @@ class ANCSHMethod(Predictor):
                 continue
             data = TrainData(train_path, categories=[cat])
             net = ANCSHNet(self.artcfg, len(types)).to(dev).train()
-            rng = np.random.default_rng([int(self.cfg["seed"]), 10 + ci])
             res = run_stage(f"ancsh/{cat}", st, net.parameters(),
-                            batches(data, st.batch_size, rng, float(self.cfg["yaw_augment_deg"]),
-                                    lambda b, d=data: add_canonical_targets(d, b, r)),
+                            self.stage_batches(data, st, 10 + ci,
+                                               lambda b, d=data: add_canonical_targets(d, b, r)),
                             lambda b, n=net: ancsh_loss(n, b, dev),
                             run_logger(run, ci + 1, step0))
             net.eval()
@@ -146,19 +129,16 @@ class ANCSHMethod(Predictor):
                 run.checkpoint(step0 + st.steps, run.start_epoch)
 
     def save(self, path: Path) -> None:
-        save_state(path, dict(self.nets), {"config": self.cfg, "K": self.K, "types": self.types,
-                                           "train_log": self.train_log})
+        self.save_modules(path, dict(self.nets), types=self.types)
 
     def load(self, path: Path) -> None:
-        weights, extra = load_state(path)
-        self.K = extra.get("K")
+        weights, extra = self.load_modules(path)
         self.types = {c: list(t) for c, t in extra["types"].items()}
         self.nets = {}
         for cat, types in sorted(self.types.items()):
             net = ANCSHNet(self.artcfg, len(types))
             load_weights(net, weights[cat], f"ANCSH ({cat})", str(path))
             self.nets[cat] = net.eval()
-        self.train_log = extra.get("train_log", {})
 
     # ---- prediction -----------------------------------------------------------------------
     def covered(self) -> list[str]:

@@ -23,33 +23,15 @@ from baselines.associated_points.model import (
     add_association_targets,
     ap_loss,
 )
-from baselines.cart.config import recipe as cart_recipe
-from baselines.cart.segnet import SegNet
-from baselines.common.train_data import TrainData, batches
-from baselines.common.training import (
-    Stage,
-    load_state,
-    resolve_config,
-    run_logger,
-    run_stage,
-    save_state,
-    set_threads,
-)
-from baselines.state_difference.method import (
-    RECIPES as SD_RECIPES,
-)
-from baselines.state_difference.method import (
-    TUNABLE as SD_TUNABLE,
-)
-from baselines.state_difference.method import (
-    load_weights,
-    seg_stage,
-    train_or_share_segnet,
-)
+from baselines.common.learned import load_weights
+from baselines.common.train_data import TrainData
+from baselines.state_difference.method import RECIPES as SD_RECIPES
+from baselines.state_difference.method import TUNABLE as SD_TUNABLE
+from baselines.state_difference.method import SegNetMethod
 from baselines.state_difference.segstage import segment
 from cartbench.errors import CartbenchError
 from cartbench.predictions.writer import CommandPrediction
-from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
+from cartbench.predictor import InputSample, SamplePredictionOut
 
 #: State Difference's recipes (same networks and steps) plus the association settings:
 #: heatmap radius ``assoc_radius`` (D), voting threshold on the predicted heat, and the fewest
@@ -61,26 +43,16 @@ RECIPES: dict[str, dict] = {
 TUNABLE = (*SD_TUNABLE, "assoc_radius", "heat_threshold", "min_voters")
 
 
-class AssociatedPointsMethod(Predictor):
+class AssociatedPointsMethod(SegNetMethod):
     name = "associated-points"
     summary = ("Cart Sec. 5.1 baseline: Cart's pipeline with joints voted by points near the "
                "joint (ANCSH's heatmap + unit-vector association) instead of the part's points")
-    input_kind = "single"
-    trainable = True
-    data_parallel = True
     default_config = {"recipe": "default", "segnet_from": None, **{k: None for k in TUNABLE}}
-    demo_recipe = {"config": {"recipe": "tiny"}}
+    recipes = RECIPES
 
     def __init__(self, config: dict | None = None) -> None:
         super().__init__(config)
-        self.cfg = resolve_config(self.name, self.config, RECIPES)
-        cart = cart_recipe(self.cfg["arch"])
-        self.cluster = cart.cluster
-        self.artcfg = cart.artnet
-        self.segnet = SegNet(cart.segnet)
         self.net: AssociatedPointsNet | None = None
-        self.K: int | None = None
-        self.train_log: dict = {}
 
     def _build(self, K: int) -> AssociatedPointsNet:
         if self.net is None or int(K) != self.net.K:
@@ -90,40 +62,23 @@ class AssociatedPointsMethod(Predictor):
 
     # ---- learning -------------------------------------------------------------------------
     def fit(self, train_path: Path, val_path: Path | None, run) -> None:
-        set_threads(self.cfg["num_threads"])
-        torch.manual_seed(int(self.cfg["seed"]))
+        self.seed_training()
         data = TrainData(train_path)
         net = self._build(data.K)
         dev = self.device
-        self.train_log["segnet"] = train_or_share_segnet(self, self.segnet, data, run, dev)
-        self.segnet.to(dev).eval()
-        st = seg_stage(self.cfg)
-        hs = Stage(int(self.cfg["head_steps"]), int(self.cfg["batch_size"]),
-                   float(self.cfg["head_lr"]))
-        rng = np.random.default_rng([int(self.cfg["seed"]), 3])
         r = float(self.cfg["assoc_radius"])
-        net.to(dev).train()
-        res = run_stage("association", hs, net.parameters(),
-                        batches(data, hs.batch_size, rng, float(self.cfg["yaw_augment_deg"]),
-                                lambda b: add_association_targets(data, b, r)),
-                        lambda b: ap_loss(net, b, dev), run_logger(run, 2, st.steps))
-        net.eval()
-        self.train_log["association"] = res.to_dict()
-        self.train_log["train_samples"] = len(data)
-        if run is not None:
-            run.step = st.steps + hs.steps
+        self.fit_on_segnet("association", net, data, run, 3, lambda b: ap_loss(net, b, dev),
+                           lambda b: add_association_targets(data, b, r))
 
     def save(self, path: Path) -> None:
         if self.net is None:
             raise CartbenchError(f"method {self.name!r}: nothing trained to save")
-        save_state(path, {"segnet": self.segnet, "net": self.net},
-                   {"config": self.cfg, "K": self.K, "train_log": self.train_log})
+        self.save_modules(path, {"segnet": self.segnet, "net": self.net})
 
     def load(self, path: Path) -> None:
-        weights, extra = load_state(path)
+        weights, extra = self.load_modules(path)
         load_weights(self.segnet, weights["segnet"], "Seg-Net", str(path))
         load_weights(self._build(int(extra["K"])), weights["net"], "association", str(path))
-        self.train_log = extra.get("train_log", {})
 
     # ---- prediction -----------------------------------------------------------------------
     def candidates(self, points: np.ndarray, part_idx: np.ndarray,
@@ -168,7 +123,5 @@ class AssociatedPointsMethod(Predictor):
                 j = vote_joint(p, heat[i], unit[i], axis[i], p_pri[i], voters, r)
                 commands.append(CommandPrediction(j.joint_type, j.axis, j.pivot,
                                                   float(np.median(motion[i, k, idx]))))
-            conf = {m + 1: float(v) for m, v in enumerate(seg.clusters.confidence)}
-            results.append(SamplePredictionOut(seg.clusters.labels.astype(np.int16), commands,
-                                               conf or None))
+            results.append(self.segmented_output(seg, commands))
         return results

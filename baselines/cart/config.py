@@ -216,6 +216,15 @@ def _default() -> CartConfig:
     )
 
 
+def _demo() -> CartConfig:
+    # `cartbench demo`: the default networks, fewer steps, on the demo preset (720 training
+    # clouds of 1024 points); README.md gives what it reaches there and its wall time.
+    base = _default()
+    return replace(base, seg_train=replace(base.seg_train, steps=800),
+                   art_train=replace(base.art_train, steps=400), warn_minutes=15.0,
+                   recipe="demo")
+
+
 def _paper() -> CartConfig:
     # GPU scale (--device cuda): wider networks, full-width PointNet++ and many more steps.
     return CartConfig(
@@ -247,7 +256,7 @@ def _tiny() -> CartConfig:
     )
 
 
-RECIPES = {"default": _default, "paper": _paper, "tiny": _tiny}
+RECIPES = {"default": _default, "demo": _demo, "paper": _paper, "tiny": _tiny}
 
 
 def recipe(name: str) -> CartConfig:

@@ -4,8 +4,9 @@ Both train the same way (:func:`baselines.cart.train.train_cart`) and read the s
 file (``state/cart.pt``, :mod:`baselines.cart.checkpoint`); they differ only in the default of
 the ``ttsa`` setting. Settings (``--set KEY=VALUE``):
 
-- ``recipe``: ``"default"`` (2-core CPU, about 30 min on the default preset), ``"paper"`` (GPU
-  scale, ``--device cuda``) or ``"tiny"`` (smoke tests);
+- ``recipe``: ``"default"`` (2-core CPU, about 30 min on the default preset), ``"demo"`` (what
+  ``cartbench demo`` trains on the demo preset), ``"paper"`` (GPU scale, ``--device cuda``) or
+  ``"tiny"`` (smoke tests);
 - ``overrides``: dotted :class:`~baselines.cart.config.CartConfig` overrides, e.g.
   ``{"seg_train.steps": 200, "cluster.radius": 0.04}``; with a checkpoint (``predict``) only
   the inference-time ``cluster.*`` and ``ttsa.*`` may differ from the checkpoint's;
@@ -92,7 +93,7 @@ class CartMethod(Predictor):
         "recipe": "default", "overrides": {}, "ttsa": True, "ttsa_steps": None, "ttsa_lr": None,
         "progress_every": DEFAULT_EVERY,
     }
-    demo_recipe = {"config": {"recipe": "tiny"}}
+    demo_recipe = {"config": {"recipe": "demo"}}
 
     def __init__(self, config: dict[str, Any] | None = None) -> None:
         super().__init__(config)

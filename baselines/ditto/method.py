@@ -17,33 +17,25 @@ import numpy as np
 import torch
 
 from baselines.cart.config import recipe as cart_recipe
-from baselines.common.train_data import TrainData, batches
-from baselines.common.training import (
-    Stage,
-    load_state,
-    resolve_config,
-    run_logger,
-    run_stage,
-    save_state,
-    set_threads,
-)
+from baselines.common.learned import LearnedMethod, load_weights
+from baselines.common.train_data import TrainData
+from baselines.common.training import run_logger, run_stage
 from baselines.ditto.model import DittoNet, add_pair_targets, ditto_loss
-from baselines.state_difference.method import load_weights
 from baselines.state_difference.model import outputs_numpy, vote_joint
 from cartbench.errors import CartbenchError
 from cartbench.predictions.writer import CommandPrediction
-from cartbench.predictor import InputSample, Predictor, SamplePredictionOut
+from cartbench.predictor import InputSample, SamplePredictionOut
 
 #: Training recipes, fixed in steps (same seed, same weights). ``default``: 1400 steps ran in
 #: 25 minutes on 2 CPU cores on the built-in default preset; ``paper`` is for --device cuda.
 RECIPES: dict[str, dict] = {
     "tiny": {"arch": "tiny", "steps": 60, "batch_size": 4, "lr": 3e-3,
-             "attention_points": 64, "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
+             "attention_points": 64, "yaw_augment_deg": "track", "num_threads": 0, "seed": 0},
     "default": {"arch": "default", "steps": 1400, "batch_size": 8, "lr": 1e-3,
-                "attention_points": 256, "yaw_augment_deg": 180.0, "num_threads": 0,
+                "attention_points": 256, "yaw_augment_deg": "track", "num_threads": 0,
                 "seed": 0},
     "paper": {"arch": "paper", "steps": 60000, "batch_size": 16, "lr": 1e-3,
-              "attention_points": 512, "yaw_augment_deg": 180.0, "num_threads": 0, "seed": 0},
+              "attention_points": 512, "yaw_augment_deg": "track", "num_threads": 0, "seed": 0},
 }
 TUNABLE = ("steps", "batch_size", "lr", "attention_points", "yaw_augment_deg",
            "num_threads", "seed")
@@ -51,36 +43,28 @@ TUNABLE = ("steps", "batch_size", "lr", "attention_points", "yaw_augment_deg",
 FALLBACK_POINTS = 64
 
 
-class DittoMethod(Predictor):
+class DittoMethod(LearnedMethod):
     name = "ditto"
     summary = ("Ditto* (Jiang et al. 2022), pair input: PointNet++ on both clouds, attention "
                "fusion, dense decoders; motion = predicted state change (no occupancy)")
     input_kind = "pair"
-    trainable = True
-    data_parallel = True
     default_config = {"recipe": "default", **{k: None for k in TUNABLE}}
-    demo_recipe = {"config": {"recipe": "tiny"}}
+    recipes = RECIPES
 
     def __init__(self, config: dict | None = None) -> None:
         super().__init__(config)
-        self.cfg = resolve_config(self.name, self.config, RECIPES)
         self.net = DittoNet(cart_recipe(self.cfg["arch"]).artnet,
                             int(self.cfg["attention_points"]))
-        self.K: int | None = None
-        self.train_log: dict = {}
 
     def fit(self, train_path: Path, val_path: Path | None, run) -> None:
-        set_threads(self.cfg["num_threads"])
-        torch.manual_seed(int(self.cfg["seed"]))
+        self.seed_training()
         data = TrainData(train_path, with_after=True)
         self.K = data.K
-        st = Stage(int(self.cfg["steps"]), int(self.cfg["batch_size"]), float(self.cfg["lr"]))
-        rng = np.random.default_rng([int(self.cfg["seed"]), 4])
+        st = self.stage("steps", "lr")
         dev = self.device
         self.net.to(dev).train()
         res = run_stage("ditto", st, self.net.parameters(),
-                        batches(data, st.batch_size, rng, float(self.cfg["yaw_augment_deg"]),
-                                add_pair_targets),
+                        self.stage_batches(data, st, 4, add_pair_targets),
                         lambda b: ditto_loss(self.net, b, dev), run_logger(run, 1, 0))
         self.net.eval()
         self.train_log = {"ditto": res.to_dict(), "train_samples": len(data)}
@@ -88,14 +72,11 @@ class DittoMethod(Predictor):
             run.step = st.steps
 
     def save(self, path: Path) -> None:
-        save_state(path, {"net": self.net}, {"config": self.cfg, "K": self.K,
-                                             "train_log": self.train_log})
+        self.save_modules(path, {"net": self.net})
 
     def load(self, path: Path) -> None:
-        weights, extra = load_state(path)
+        weights, _ = self.load_modules(path)
         load_weights(self.net, weights["net"], "Ditto", str(path))
-        self.K = extra.get("K")
-        self.train_log = extra.get("train_log", {})
 
     @torch.no_grad()
     def predict_batch(self, samples: Sequence[InputSample]) -> list[SamplePredictionOut]:

@@ -15,7 +15,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=2, help="generation processes (default 2)")
     p.add_argument("--no-train", action="store_true",
                    help="skip the learning methods that have no checkpoint in OUT/runs/<name> "
-                        "(by default they are trained there with their small demo recipes)")
+                        "(by default those with a demo recipe, Cart, are trained there)")
 
 
 def run(args: argparse.Namespace) -> int:

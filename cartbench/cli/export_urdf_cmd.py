@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from cartbench.cli.options import add_sample_option
+
 NAME = "export-urdf"
 HELP = ("write one sample's predicted articulation as a URDF: a convex mesh per predicted part, "
         "the predicted joint of each commanded part (cartbench/twin.py)")
@@ -12,7 +14,7 @@ HELP = ("write one sample's predicted articulation as a URDF: a convex mesh per 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("pred", help="prediction file")
     p.add_argument("--data", required=True, help="the data file it answers (public or full)")
-    p.add_argument("--sample", required=True, help="sample id of the file, or its row number")
+    add_sample_option(p)
     p.add_argument("--out", required=True, help="folder for the URDF, meshes/ and twin.json")
     p.add_argument("--check", action="store_true",
                    help="drive the joints by the predicted motions in PyBullet and print how "

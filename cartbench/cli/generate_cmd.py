@@ -113,45 +113,46 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def resolve_config(args: argparse.Namespace):
+#: (argument, config field) pairs that a given option copies into the config as it is.
+_DIRECT_OPTIONS = (
+    ("track", "track"),
+    ("K", "K"),
+    ("samples", "samples"),
+    ("renderer", "renderer"),
+    ("seed", "seed"),
+    ("split_seed", "split_seed"),
+    ("few_instances_split", "few_instances_split"),
+)
+
+
+def _source_changes(source: list[str]) -> dict:
+    """``--source NAME [ROOT]`` as the config's ``source`` and ``source_root``."""
     from cartbench.errors import CartbenchError
+
+    name, *rest = source
+    if name == "builtin":
+        if len(rest) > 1:
+            raise CartbenchError("--source builtin takes at most one folder (a built library)")
+        return {"source": "builtin", "source_root": rest[0] if rest else ""}
+    if len(rest) != 1:
+        raise CartbenchError(f"--source {name} needs exactly one dataset ROOT folder")
+    return {"source": name, "source_root": rest[0]}
+
+
+def resolve_config(args: argparse.Namespace):
     from generators.config import preset
 
     config = preset(args.preset)
-    changes: dict = {}
-    if args.source:
-        name, *rest = args.source
-        if name == "builtin":
-            if len(rest) > 1:
-                raise CartbenchError("--source builtin takes at most one folder (a built library)")
-            changes["source"] = "builtin"
-            changes["source_root"] = rest[0] if rest else ""
-        else:
-            if len(rest) != 1:
-                raise CartbenchError(f"--source {name} needs exactly one dataset ROOT folder")
-            changes["source"] = name
-            changes["source_root"] = rest[0]
+    changes: dict = _source_changes(args.source) if args.source else {}
     if args.categories:
         changes["categories"] = tuple(args.categories)
-    if args.track is not None:
-        changes["track"] = args.track
-    if args.K is not None:
-        changes["K"] = args.K
+    changes.update({field: getattr(args, arg) for arg, field in _DIRECT_OPTIONS
+                    if getattr(args, arg) is not None})
     if args.points is not None:
         changes["num_points"] = args.points
         changes["min_part_points"] = min(config.min_part_points, max(1, args.points // 32))
-    if args.samples is not None:
-        changes["samples"] = args.samples
-    if args.renderer is not None:
-        changes["renderer"] = args.renderer
-    if args.seed is not None:
-        changes["seed"] = args.seed
-    if args.split_seed is not None:
-        changes["split_seed"] = args.split_seed
     if args.category_map:
         changes["category_map"] = dict(args.category_map)
-    if args.few_instances_split is not None:
-        changes["few_instances_split"] = args.few_instances_split
     return config.replace(**changes) if changes else config
 
 

@@ -305,95 +305,122 @@ def _init(args, board) -> int:
     return 0
 
 
+def _config(args, board, rules) -> int:
+    cfg = board.configure(admin_token=_admin_tok(args), daily_quota=args.daily_quota,
+                          max_bytes=_max_bytes(args))  # fmt: skip
+    print(f"board {board.dir}: daily quota {cfg.daily_quota}; size cap {cfg.max_bytes} bytes")
+    return 0
+
+
+def _team(args, board, rules) -> int:
+    token = board.add_team(args.name, admin_token=_admin_tok(args))
+    print(f"team {args.name!r} registered; its token (shown once, keep it secret):")
+    print(token)
+    return 0
+
+
+def _submit(args, board, rules) -> int:
+    if not args.team:
+        from cartbench.errors import CartbenchError
+
+        raise CartbenchError("submit: expected --server URL, or --team with a local --board")
+    out = board.submit(
+        args.pred, team=args.team, token=_tok(args), method=args.method,
+        description=args.description, paper_url=args.paper_url, code_url=args.code_url,
+    )  # fmt: skip
+    kind = f" ({out.input_kind} input)" if out.input_kind else ""
+    if out.duplicate:
+        print(f"submission {out.id}: this file was submitted before; status {out.status}")
+    else:
+        print(f"submission {out.id}: {out.status}{kind}")
+    if out.rank is not None:
+        print(f"rank {out.rank} of {len(board.ranking())}")
+    if out.status == "invalid":
+        print("the file is invalid and was not scored (it does not count against the quota):")
+    _messages(out.messages)
+    return 0 if out.status == "scored" else 1
+
+
+def _status(args, board, rules) -> int:
+    team_id = board.team(args.team).id if args.team else None
+    order = board.ranking()
+    rows = board.store.submissions(team_id)
+    print(f"{'id':>5}  {'team':<20} {'method':<30} {'status':<9} {'input':<6} {'day':<10} rank")
+    for r in rows:
+        rank = str(order.index(r.id) + 1) if r.id in order else "-"
+        state = f"{r.status}{' (withdrawn)' if r.withdrawn else ''}"
+        print(f"{r.id:>5}  {r.team[:20]:<20} {r.method[:30]:<30} {state:<9} "
+              f"{r.input_kind or '-':<6} {r.day:<10} {rank}")  # fmt: skip
+    if args.team:
+        cfg = board.config()
+        day = rules.utc_day(rules.now_utc())
+        used = board.store.used_today(team_id, day)
+        print(f"team {args.team!r}: {used} of {cfg.daily_quota} submissions used on {day} (UTC)")
+    print(f"{board.store.queued()} submissions waiting for a worker")
+    return 0
+
+
+def _rescore(args, board, rules) -> int:
+    out = board.rescore(args.id, admin_token=_admin_tok(args), replace=args.replace)
+    if out.same:
+        print(f"submission {out.id}: rescored; the same numbers in every column")
+    else:
+        print(f"submission {out.id}: rescored; {len(out.differences)} columns differ:")
+        for k, old, new in out.differences[:30]:
+            print(f"  {k}: stored {old!r}, now {new!r}")
+    if out.replaced:
+        print("the new numbers are stored")
+    return 0 if out.same else 1
+
+
+def _withdraw(args, board, rules) -> int:
+    board.withdraw(args.id, team_row=board.authenticate(args.team, _tok(args)))
+    print(f"submission {args.id}: withdrawn from the board")
+    return 0
+
+
+def _rename(args, board, rules) -> int:
+    board.rename(args.id, args.method, team_row=board.authenticate(args.team, _tok(args)))
+    print(f"submission {args.id}: method renamed")
+    return 0
+
+
+def _render(args, board, rules) -> int:
+    from leaderboard.render import render
+
+    for p in render(board, args.out):
+        print(f"wrote {p}")
+    return 0
+
+
+def _worker(args, board, rules) -> int:
+    from leaderboard.worker import run_worker
+
+    board.config()
+    run_worker(board, lease_s=args.lease, poll_s=args.poll,
+               exit_when_empty=args.exit_when_empty,
+               log=lambda m: print(m, flush=True))  # fmt: skip
+    return 0
+
+
+#: Sub-command -> handler(args, board, rules) on a local board; returns the exit status.
+_HANDLERS = {
+    "init": lambda args, board, rules: _init(args, board),
+    "config": _config,
+    "team": _team,
+    "submit": _submit,
+    "status": _status,
+    "show": lambda args, board, rules: _show(board, args.id),
+    "rescore": _rescore,
+    "withdraw": _withdraw,
+    "rename": _rename,
+    "render": _render,
+    "worker": _worker,
+}
+
+
 def _dispatch(args, board, rules) -> int:
-    cmd = args.lb_command
-    if cmd == "init":
-        return _init(args, board)
-    if cmd == "config":
-        cfg = board.configure(admin_token=_admin_tok(args), daily_quota=args.daily_quota,
-                              max_bytes=_max_bytes(args))  # fmt: skip
-        print(f"board {board.dir}: daily quota {cfg.daily_quota}; size cap {cfg.max_bytes} bytes")
-        return 0
-    if cmd == "team":
-        token = board.add_team(args.name, admin_token=_admin_tok(args))
-        print(f"team {args.name!r} registered; its token (shown once, keep it secret):")
-        print(token)
-        return 0
-    if cmd == "submit":
-        if not args.team:
-            from cartbench.errors import CartbenchError
-
-            raise CartbenchError("submit: expected --server URL, or --team with a local --board")
-        out = board.submit(
-            args.pred, team=args.team, token=_tok(args), method=args.method,
-            description=args.description, paper_url=args.paper_url, code_url=args.code_url,
-        )  # fmt: skip
-        kind = f" ({out.input_kind} input)" if out.input_kind else ""
-        if out.duplicate:
-            print(f"submission {out.id}: this file was submitted before; status {out.status}")
-        else:
-            print(f"submission {out.id}: {out.status}{kind}")
-        if out.rank is not None:
-            print(f"rank {out.rank} of {len(board.ranking())}")
-        if out.status == "invalid":
-            print("the file is invalid and was not scored (it does not count against the quota):")
-        _messages(out.messages)
-        return 0 if out.status == "scored" else 1
-    if cmd == "status":
-        team_id = board.team(args.team).id if args.team else None
-        order = board.ranking()
-        rows = board.store.submissions(team_id)
-        print(f"{'id':>5}  {'team':<20} {'method':<30} {'status':<9} {'input':<6} {'day':<10} rank")
-        for r in rows:
-            rank = str(order.index(r.id) + 1) if r.id in order else "-"
-            state = f"{r.status}{' (withdrawn)' if r.withdrawn else ''}"
-            print(f"{r.id:>5}  {r.team[:20]:<20} {r.method[:30]:<30} {state:<9} "
-                  f"{r.input_kind or '-':<6} {r.day:<10} {rank}")  # fmt: skip
-        if args.team:
-            cfg = board.config()
-            day = rules.utc_day(rules.now_utc())
-            used = board.store.used_today(team_id, day)
-            print(
-                f"team {args.team!r}: {used} of {cfg.daily_quota} submissions used on {day} (UTC)"
-            )
-        print(f"{board.store.queued()} submissions waiting for a worker")
-        return 0
-    if cmd == "show":
-        return _show(board, args.id)
-    if cmd == "rescore":
-        out = board.rescore(args.id, admin_token=_admin_tok(args), replace=args.replace)
-        if out.same:
-            print(f"submission {out.id}: rescored; the same numbers in every column")
-        else:
-            print(f"submission {out.id}: rescored; {len(out.differences)} columns differ:")
-            for k, old, new in out.differences[:30]:
-                print(f"  {k}: stored {old!r}, now {new!r}")
-        if out.replaced:
-            print("the new numbers are stored")
-        return 0 if out.same else 1
-    if cmd == "withdraw":
-        board.withdraw(args.id, team_row=board.authenticate(args.team, _tok(args)))
-        print(f"submission {args.id}: withdrawn from the board")
-        return 0
-    if cmd == "rename":
-        board.rename(args.id, args.method, team_row=board.authenticate(args.team, _tok(args)))
-        print(f"submission {args.id}: method renamed")
-        return 0
-    if cmd == "render":
-        from leaderboard.render import render
-
-        for p in render(board, args.out):
-            print(f"wrote {p}")
-        return 0
-    if cmd == "worker":
-        from leaderboard.worker import run_worker
-
-        board.config()
-        run_worker(board, lease_s=args.lease, poll_s=args.poll,
-                   exit_when_empty=args.exit_when_empty,
-                   log=lambda m: print(m, flush=True))  # fmt: skip
-        return 0
-    raise AssertionError(cmd)
+    return _HANDLERS[args.lb_command](args, board, rules)
 
 
 def _show(board, sub_id: int) -> int:

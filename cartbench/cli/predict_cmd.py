@@ -4,23 +4,21 @@ from __future__ import annotations
 
 import argparse
 
+from cartbench.cli.options import add_method_option, add_run_options
+
 NAME = "predict"
 HELP = "run a method over a data file and write a prediction file (resumable)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", required=True,
-                   help="a method name (`cartbench methods`) or an import path pkg.module:Class")
+    add_method_option(p)
     p.add_argument("--data", required=True, help="data file (public or full)")
     p.add_argument("--out", required=True, help="prediction file to write (HDF5)")
     p.add_argument("--checkpoint", help="checkpoint or training folder (learned methods)")
     p.add_argument("--batch-size", type=int, default=16, help="samples per call (default 16)")
     p.add_argument("--chunk-size", type=int, default=64,
                    help="samples per resumable shard (default 64)")
-    p.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
-                   help="a method setting (JSON value), repeatable")
+    add_run_options(p)
     p.add_argument("--allow-labels", action="store_true",
                    help="let a method that reads ground-truth labels (an oracle) run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

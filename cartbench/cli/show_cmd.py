@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from cartbench.cli.options import add_sample_option
+
 NAME = "show"
 HELP = ("draw one sample as the paper's Fig. 5 (PNG): parts, command points, true and predicted "
         "axes, the manipulated cloud against the true after-state, errors per method")
@@ -11,7 +13,7 @@ HELP = ("draw one sample as the paper's Fig. 5 (PNG): parts, command points, tru
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("data", help="data file (labelled for the truth and the errors)")
-    p.add_argument("--sample", required=True, help="sample id of the file, or its row number")
+    add_sample_option(p)
     p.add_argument("--pred", action="append", default=[], metavar="PRED",
                    help="prediction file answering FILE, repeatable (one column each)")
     p.add_argument("--out", required=True, help="PNG file to write")

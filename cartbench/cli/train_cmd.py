@@ -4,21 +4,19 @@ from __future__ import annotations
 
 import argparse
 
+from cartbench.cli.options import add_method_option, add_run_options
+
 NAME = "train"
 HELP = "train a learning method (checkpoints, --resume, log.csv)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", required=True,
-                   help="a method name (`cartbench methods`) or an import path pkg.module:Class")
+    add_method_option(p)
     p.add_argument("--data", required=True, help="training file (kind full)")
     p.add_argument("--val", help="validation file (kind full)")
     p.add_argument("--out", required=True, help="training folder (checkpoints, log.csv)")
     p.add_argument("--epochs", type=int, help="epochs (default: the method's own)")
-    p.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
-                   help="a method setting (JSON value), repeatable")
+    add_run_options(p)
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--nproc", type=int, default=1,

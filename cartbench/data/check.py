@@ -72,18 +72,32 @@ def _unit_axes(split: SplitFile, field: str, axis: np.ndarray, row_of: np.ndarra
 
 def check_split(split: SplitFile) -> None:
     """Raise :class:`DataFormatError` at the first problem of ``split`` (see the module doc)."""
-    S, N = len(split), split.info.num_points
-    ids = split.sample_ids
+    _check_ids(split)
+    samples = split.table("samples")
+    commands = split.table("commands")
+    csrow, pidx = _check_commands(split, samples, commands)
+    _check_clouds(split)
+    if split.has_labels:
+        _check_labels(split, samples, commands, csrow, pidx)
+
+
+def _check_ids(split: SplitFile) -> None:
+    """Sample ids: non-empty, each once."""
     seen: dict[str, int] = {}
-    for i, s in enumerate(ids):
+    for i, s in enumerate(split.sample_ids):
         if not s:
             _fail(split, "samples/sample_id", "expected a non-empty id, got ''", i)
         if s in seen:
             _fail(split, "samples/sample_id", f"expected each id once, got rows {seen[s]} and {i}",
                   i)
         seen[s] = i
-    samples = split.table("samples")
-    commands = split.table("commands")
+
+
+def _check_commands(split: SplitFile, samples: dict, commands: dict) -> tuple[np.ndarray,
+                                                                                np.ndarray]:
+    """Command rows: tiling, at least one per sample, point indices, target nodes, finite
+    points and states; the command rows' sample rows and point indices."""
+    S, N = len(split), split.info.num_points
     cstart = np.asarray(samples["command_start"], np.int64)
     ccount = np.asarray(samples["command_count"], np.int64)
     csrow = np.asarray(commands["sample_row"], np.int64)
@@ -107,8 +121,13 @@ def check_split(split: SplitFile) -> None:
         if len(bad):
             _fail(split, f"commands/{name}", f"expected finite values, got {v[bad[0]].tolist()}",
                   int(csrow[bad[0]]))
+    return csrow, pidx
+
+
+def _check_clouds(split: SplitFile) -> None:
+    """Input clouds (and after-clouds), in blocks: finite, within MAX_POINT_D of the origin."""
     clouds = ["points"] + (["after_points"] if split.info.has_after else [])
-    for a in range(0, S, BLOCK_ROWS):
+    for a in range(0, len(split), BLOCK_ROWS):
         for name in clouds:
             block = np.asarray(split.array(name, np.s_[a : a + BLOCK_ROWS]), np.float64)
             bad = ~np.isfinite(block).all(axis=(1, 2))
@@ -120,35 +139,57 @@ def check_split(split: SplitFile) -> None:
             if far.any():
                 _fail(split, f"samples/{name}", f"expected coordinates within {MAX_POINT_D:g} D "
                       "of the origin", a + int(np.flatnonzero(far)[0]))
-    if split.has_labels:
-        _check_labels(split, samples, commands, csrow, pidx)
 
 
 def _check_labels(split: SplitFile, samples, commands, csrow: np.ndarray,
                   pidx: np.ndarray) -> None:
-    S = len(split)
+    """Labels: part rows tile, joints of parts and commands, parts once and finite, commands on
+    known parts, per-point part ids."""
     parts = split.table("parts")
     pstart = np.asarray(samples["part_start"], np.int64)
     pcount = np.asarray(samples["part_count"], np.int64)
     psrow = np.asarray(parts["sample_row"], np.int64)
     _tiles(split, "parts", pstart, pcount, len(psrow), psrow)
     for table, tab, row_of in (("parts", parts, psrow), ("commands", commands, csrow)):
-        jt = np.asarray(tab["joint_type"], np.int64)
-        bad = np.flatnonzero(~np.isin(jt, (0, 1)))
-        if len(bad):
-            _fail(split, f"{table}/joint_type", f"expected 0 (revolute) or 1 (prismatic), got "
-                  f"{jt[bad[0]]}", int(row_of[bad[0]]))
-        pid = np.asarray(tab["part_id"], np.int64)
-        bad = np.flatnonzero((pid < 1) | (pid > MAX_PART_ID))
-        if len(bad):
-            _fail(split, f"{table}/part_id", f"expected a movable part id in 1..{MAX_PART_ID}, "
-                  f"got {pid[bad[0]]}", int(row_of[bad[0]]))
-        _unit_axes(split, f"{table}/axis", np.asarray(tab["axis"]), row_of)
-        piv = np.asarray(tab["pivot"], np.float64)
-        bad = np.flatnonzero((jt == 0) & ~np.isfinite(piv).all(axis=1))
-        if len(bad):
-            _fail(split, f"{table}/pivot", f"expected a finite pivot for a revolute part, got "
-                  f"{piv[bad[0]].tolist()}", int(row_of[bad[0]]))
+        _check_joints(split, table, tab, row_of)
+    part_keys = _check_parts(split, parts, psrow)
+    motion = np.asarray(commands["motion"], np.float64)
+    bad = np.flatnonzero(~np.isfinite(motion))
+    if len(bad):
+        _fail(split, "commands/motion", f"expected a finite motion, got {motion[bad[0]]}",
+              int(csrow[bad[0]]))
+    cpid = np.asarray(commands["part_id"], np.int64)
+    known = np.isin(csrow * (MAX_PART_ID + 1) + cpid, part_keys)
+    bad = np.flatnonzero(~known)
+    if len(bad):
+        _fail(split, "commands/part_id", f"expected a part of the sample's parts/ rows, got "
+              f"{cpid[bad[0]]}", int(csrow[bad[0]]))
+    _check_point_labels(split, part_keys, csrow, pidx, cpid)
+
+
+def _check_joints(split: SplitFile, table: str, tab: dict, row_of: np.ndarray) -> None:
+    """Joint types 0/1, movable part ids, unit axes and finite revolute pivots of a table."""
+    jt = np.asarray(tab["joint_type"], np.int64)
+    bad = np.flatnonzero(~np.isin(jt, (0, 1)))
+    if len(bad):
+        _fail(split, f"{table}/joint_type", f"expected 0 (revolute) or 1 (prismatic), got "
+              f"{jt[bad[0]]}", int(row_of[bad[0]]))
+    pid = np.asarray(tab["part_id"], np.int64)
+    bad = np.flatnonzero((pid < 1) | (pid > MAX_PART_ID))
+    if len(bad):
+        _fail(split, f"{table}/part_id", f"expected a movable part id in 1..{MAX_PART_ID}, "
+              f"got {pid[bad[0]]}", int(row_of[bad[0]]))
+    _unit_axes(split, f"{table}/axis", np.asarray(tab["axis"]), row_of)
+    piv = np.asarray(tab["pivot"], np.float64)
+    bad = np.flatnonzero((jt == 0) & ~np.isfinite(piv).all(axis=1))
+    if len(bad):
+        _fail(split, f"{table}/pivot", f"expected a finite pivot for a revolute part, got "
+              f"{piv[bad[0]].tolist()}", int(row_of[bad[0]]))
+
+
+def _check_parts(split: SplitFile, parts: dict, psrow: np.ndarray) -> np.ndarray:
+    """Each part once per sample, finite limits and states; the sorted part keys
+    ``sample_row * (MAX_PART_ID + 1) + part_id``."""
     ppid = np.asarray(parts["part_id"], np.int64)
     key = psrow * (MAX_PART_ID + 1) + ppid
     uniq, cnt = np.unique(key, return_counts=True)
@@ -162,24 +203,21 @@ def _check_labels(split: SplitFile, samples, commands, csrow: np.ndarray,
         if len(bad):
             _fail(split, f"parts/{name}", f"expected a finite value, got {v[bad[0]]}",
                   int(psrow[bad[0]]))
-    motion = np.asarray(commands["motion"], np.float64)
-    bad = np.flatnonzero(~np.isfinite(motion))
-    if len(bad):
-        _fail(split, "commands/motion", f"expected a finite motion, got {motion[bad[0]]}",
-              int(csrow[bad[0]]))
-    cpid = np.asarray(commands["part_id"], np.int64)
-    known = np.isin(csrow * (MAX_PART_ID + 1) + cpid, uniq)
-    bad = np.flatnonzero(~known)
-    if len(bad):
-        _fail(split, "commands/part_id", f"expected a part of the sample's parts/ rows, got "
-              f"{cpid[bad[0]]}", int(csrow[bad[0]]))
+    return uniq
+
+
+def _check_point_labels(split: SplitFile, part_keys: np.ndarray, csrow: np.ndarray,
+                        pidx: np.ndarray, cpid: np.ndarray) -> None:
+    """Per-point part ids, in blocks: 0 or one of the sample's parts; each command point on its
+    commanded part."""
+    S = len(split)
     lists = ["point_part"] + (["after_point_part"] if split.info.has_after else [])
     for a in range(0, S, BLOCK_ROWS):
         b = min(S, a + BLOCK_ROWS)
         for name in lists:
             lab = np.asarray(split.array(name, np.s_[a:b]), np.int64)
             rows = np.arange(a, b)[:, None]
-            ok = (lab == 0) | np.isin(rows * (MAX_PART_ID + 1) + lab, uniq)
+            ok = (lab == 0) | np.isin(rows * (MAX_PART_ID + 1) + lab, part_keys)
             ok &= (lab >= 0) & (lab <= MAX_PART_ID)
             if not ok.all():
                 r, i = np.argwhere(~ok)[0]

@@ -27,11 +27,23 @@ from cartbench.data.schema import (
     FORMAT_VERSION,
     STR,
     TABLES,
-    concrete_shape,
+    Field,
     included,
 )
 from cartbench.errors import DataFormatError
-from cartbench.h5io import attr_bool, attr_int, attr_text, open_readable, read_column
+from cartbench.h5io import (
+    LayoutError,
+    TableFileReader,
+    TableRows,
+    attr_bool,
+    attr_int,
+    attr_text,
+    check_shape,
+    concrete_shape,
+    read_attr,
+    stored_dataset,
+    stored_group,
+)
 from cartbench.tracks import TRACKS, UNRECORDED_TRACK
 
 #: Largest K and N a file may declare (the paper's scale is K = 5, N = 8192).
@@ -84,43 +96,27 @@ class SplitInfo:
         }
 
 
-def _attr(p: Path, attrs, name: str, parse, default=None):
-    """Root attribute ``name`` parsed by ``parse`` (:func:`attr_text`, ``attr_int``,
-    ``attr_bool``); a missing one is ``default`` when given, else an error naming the field."""
-    if name not in attrs:
-        if default is not None:
-            return default
-        raise DataFormatError(f"{p}: attribute {name}: expected the root attribute, got none")
-    try:
-        return parse(attrs[name])
-    except (OSError, TypeError, ValueError) as exc:
-        raise DataFormatError(f"{p}: attribute {name}: {exc}") from exc
-
-
-def read_info(path: str | os.PathLike, h5: h5py.File) -> SplitInfo:
-    attrs = h5.attrs
-    p = Path(path)
-    fmt = _attr(p, attrs, "format", attr_text, "<missing>")
+def _check_header(p: Path, attrs: h5py.AttributeManager) -> int:
+    """Format name, version and complete flag; the version."""
+    fmt = read_attr(p, attrs, "format", attr_text, "<missing>")
     if fmt != FORMAT_NAME:
         raise DataFormatError(
             f"{p}: expected a {FORMAT_NAME} file (attribute format), got {fmt!r}"
         )
-    version = _attr(p, attrs, "format_version", attr_int)
+    version = read_attr(p, attrs, "format_version", attr_int)
     if version != FORMAT_VERSION:
         raise DataFormatError(
             f"{p}: expected format version {FORMAT_VERSION}, got {version}; {REGENERATE_HINT}"
         )
-    if not _attr(p, attrs, "complete", attr_bool, False):
+    if not read_attr(p, attrs, "complete", attr_bool, False):
         raise DataFormatError(f"{p}: the file is incomplete (half-written); {REGENERATE_HINT}")
-    kind = _attr(p, attrs, "kind", attr_text)
-    if kind not in FILE_KINDS:
-        raise DataFormatError(f"{p}: expected kind in {FILE_KINDS}, got {kind!r}")
-    track_recorded = "track" in attrs
-    track = _attr(p, attrs, "track", attr_text, UNRECORDED_TRACK)
-    if track not in TRACKS:
-        raise DataFormatError(f"{p}: expected attribute track in {TRACKS}, got {track!r}")
+    return version
+
+
+def _read_generator_config(p: Path, attrs: h5py.AttributeManager) -> dict:
+    """The ``generator_config`` JSON object (``{}`` when the file records none)."""
     try:
-        config = json.loads(_attr(p, attrs, "generator_config", attr_text, "{}"))
+        config = json.loads(read_attr(p, attrs, "generator_config", attr_text, "{}"))
     except json.JSONDecodeError as exc:
         raise DataFormatError(f"{p}: generator_config is not valid JSON ({exc})") from exc
     except RecursionError as exc:
@@ -129,119 +125,117 @@ def read_info(path: str | os.PathLike, h5: h5py.File) -> SplitInfo:
     if not isinstance(config, dict):
         raise DataFormatError(f"{p}: generator_config: expected a JSON object, got "
                               f"{type(config).__name__}")
-    K = _attr(p, attrs, "K", attr_int)
+    return config
+
+
+def _read_sizes(p: Path, attrs: h5py.AttributeManager) -> tuple[int, int, int]:
+    """``K``, ``num_points`` and ``num_samples``, each within its bounds."""
+    K = read_attr(p, attrs, "K", attr_int)
     if not 2 <= K <= MAX_K:
         raise DataFormatError(f"{p}: attribute K: expected 2..{MAX_K} state nodes, got {K}")
-    num_points = _attr(p, attrs, "num_points", attr_int)
+    num_points = read_attr(p, attrs, "num_points", attr_int)
     if not 1 <= num_points <= MAX_POINTS:
         raise DataFormatError(
             f"{p}: attribute num_points: expected 1..{MAX_POINTS}, got {num_points}"
         )
-    num_samples = _attr(p, attrs, "num_samples", attr_int)
+    num_samples = read_attr(p, attrs, "num_samples", attr_int)
     if num_samples < 0:
         raise DataFormatError(f"{p}: attribute num_samples: expected >= 0, got {num_samples}")
+    return K, num_points, num_samples
+
+
+def read_info(path: str | os.PathLike, h5: h5py.File) -> SplitInfo:
+    """The root attributes of an open split file, each checked; :class:`DataFormatError` names
+    the file and the attribute."""
+    attrs = h5.attrs
+    p = Path(path)
+    version = _check_header(p, attrs)
+    kind = read_attr(p, attrs, "kind", attr_text)
+    if kind not in FILE_KINDS:
+        raise DataFormatError(f"{p}: expected kind in {FILE_KINDS}, got {kind!r}")
+    track_recorded = "track" in attrs
+    track = read_attr(p, attrs, "track", attr_text, UNRECORDED_TRACK)
+    if track not in TRACKS:
+        raise DataFormatError(f"{p}: expected attribute track in {TRACKS}, got {track!r}")
+    config = _read_generator_config(p, attrs)
+    K, num_points, num_samples = _read_sizes(p, attrs)
     return SplitInfo(
         path=p,
         format_version=version,
         kind=kind,
-        split=_attr(p, attrs, "split", attr_text, ""),
+        split=read_attr(p, attrs, "split", attr_text, ""),
         K=K,
         num_points=num_points,
-        has_after=_attr(p, attrs, "has_after", attr_bool),
+        has_after=read_attr(p, attrs, "has_after", attr_bool),
         track=track,
         track_recorded=track_recorded,
         num_samples=num_samples,
-        generator_id=_attr(p, attrs, "generator_id", attr_text, ""),
+        generator_id=read_attr(p, attrs, "generator_id", attr_text, ""),
         generator_config=config,
-        fingerprint=_attr(p, attrs, "fingerprint", attr_text),
-        cartbench_version=_attr(p, attrs, "cartbench_version", attr_text, ""),
+        fingerprint=read_attr(p, attrs, "fingerprint", attr_text),
+        cartbench_version=read_attr(p, attrs, "cartbench_version", attr_text, ""),
     )
 
 
-def _check_datasets(p: Path, h5: h5py.File, info: SplitInfo) -> None:
-    """Every dataset the file's kind holds: present, stored in this file (no external or soft
-    link, no external or virtual storage), of the schema's dtype kind, shape and row count."""
+def _dtype_problem(f: Field, ds: h5py.Dataset) -> str | None:
+    """Why ``ds`` does not hold the kind of values of ``f`` (strings, floats or integers)."""
+    is_str = h5py.check_string_dtype(ds.dtype) is not None
+    if f.dtype is STR:
+        return None if is_str else f"expected strings, got dtype {ds.dtype}"
+    want = "f" if np.dtype(f.dtype).kind == "f" else "iu"
+    if not is_str and ds.dtype.kind in want:
+        return None
+    return f"expected {np.dtype(f.dtype).name}, got dtype {ds.dtype}"
+
+
+def _check_dataset(p: Path, group: h5py.Group, key: str, f: Field, info: SplitInfo,
+                   rows: TableRows) -> None:
+    """One dataset of the schema: stored in this file, of its dtype kind, shape and rows."""
+    try:
+        ds = stored_dataset(group, f.name)
+        if ds is None:
+            raise LayoutError(f"expected it in a {info.kind} file, got none")
+        problem = _dtype_problem(f, ds)
+        if problem:
+            raise LayoutError(problem)
+        check_shape(ds, concrete_shape(f.shape, info.num_points))
+        if rows.table == "samples" and ds.shape[0] != info.num_samples:
+            raise LayoutError(f"expected {info.num_samples} rows (num_samples), got {ds.shape[0]}")
+        rows.check(ds)
+    except LayoutError as exc:
+        raise DataFormatError(f"{p}: dataset {key}: {exc}") from None
+
+
+def _check_layout(p: Path, h5: h5py.File, info: SplitInfo) -> None:
+    """Every group and every dataset the file's kind holds: present, stored in this file (no
+    external or soft link, no external or virtual storage), of the schema's dtype kind, shape
+    and row count."""
+    groups = {table: _group(p, h5, table) for table in TABLES}
     for table, fields in TABLES.items():
-        rows = None
+        rows = TableRows(table)
         for f in fields:
-            if not included(f, info.kind, info.has_after):
-                continue
-            key = f"{table}/{f.name}"
-            link = h5[table].get(f.name, getlink=True)
-            if link is None:
-                raise DataFormatError(
-                    f"{p}: dataset {key}: expected it in a {info.kind} file, got none"
-                )
-            if not isinstance(link, h5py.HardLink):
-                raise DataFormatError(
-                    f"{p}: dataset {key}: expected a dataset stored in this file, got a link "
-                    f"({type(link).__name__})"
-                )
-            ds = h5[table].get(f.name)
-            if not isinstance(ds, h5py.Dataset):
-                raise DataFormatError(
-                    f"{p}: dataset {key}: expected a dataset, got {type(ds).__name__}"
-                )
-            if ds.is_virtual or ds.external:
-                raise DataFormatError(
-                    f"{p}: dataset {key}: expected data stored in this file, got "
-                    "external/virtual storage"
-                )
-            is_str = h5py.check_string_dtype(ds.dtype) is not None
-            want_str = f.dtype is STR
-            want_kind = np.dtype(f.dtype).kind if not want_str else "S"
-            ok = is_str if want_str else (not is_str and ds.dtype.kind in
-                                          ("f" if want_kind == "f" else "iu"))
-            if not ok:
-                raise DataFormatError(
-                    f"{p}: dataset {key}: expected "
-                    f"{'strings' if want_str else np.dtype(f.dtype).name}, got dtype {ds.dtype}"
-                )
-            shape = concrete_shape(f, info.num_points)
-            if ds.ndim != 1 + len(shape) or tuple(ds.shape[1:]) != shape:
-                raise DataFormatError(
-                    f"{p}: dataset {key}: expected shape (rows, {', '.join(map(str, shape))}), "
-                    f"got {ds.shape}".replace("(rows, )", "(rows,)")
-                )
-            if table == "samples" and ds.shape[0] != info.num_samples:
-                raise DataFormatError(
-                    f"{p}: dataset {key}: expected {info.num_samples} rows (num_samples), "
-                    f"got {ds.shape[0]}"
-                )
-            if rows is None:
-                rows = ds.shape[0]
-            elif ds.shape[0] != rows:
-                raise DataFormatError(
-                    f"{p}: dataset {key}: expected {rows} rows like the rest of {table}/, "
-                    f"got {ds.shape[0]}"
-                )
+            if included(f, info.kind, info.has_after):
+                _check_dataset(p, groups[table], f"{table}/{f.name}", f, info, rows)
 
 
-class SplitFile:
+def _group(p: Path, h5: h5py.File, table: str) -> h5py.Group:
+    try:
+        group = stored_group(h5, table)
+    except LayoutError as exc:
+        raise DataFormatError(f"{p}: group {table}/: {exc}") from None
+    if group is None:
+        raise DataFormatError(f"{p}: group {table}/: expected a group in this file, got none")
+    return group
+
+
+class SplitFile(TableFileReader):
     """An open split file. Use as a context manager, or call :meth:`close`."""
 
-    def __init__(self, path: str | os.PathLike) -> None:
-        self.path = Path(path)
-        self._h5 = open_readable(self.path, "data file")
-        try:
-            self.info = read_info(self.path, self._h5)
-            for table in TABLES:
-                link = self._h5.get(table, getlink=True)
-                if not isinstance(link, h5py.HardLink) or not isinstance(
-                    self._h5.get(table), h5py.Group
-                ):
-                    raise DataFormatError(
-                        f"{self.path}: group {table}/: expected a group in this file, got "
-                        f"{'none' if link is None else type(link).__name__}"
-                    )
-            _check_datasets(self.path, self._h5, self.info)
-        except DataFormatError:
-            self._h5.close()
-            raise
-        except (KeyError, OSError, ValueError, TypeError) as exc:
-            self._h5.close()
-            raise DataFormatError(f"{self.path}: damaged file: {exc}") from exc
-        self._cache: dict[str, np.ndarray] = {}
+    what = "data file"
+
+    def _read_header(self) -> None:
+        self.info = read_info(self.path, self._h5)
+        _check_layout(self.path, self._h5, self.info)
 
     # ---- whole columns -----------------------------------------------------------------
     @property
@@ -252,23 +246,11 @@ class SplitFile:
         return self.info.num_samples
 
     def _column(self, key: str) -> np.ndarray:
-        if key not in self._cache:
-            if key not in self._h5:
-                raise DataFormatError(
-                    f"{self.path}: dataset {key} is not in this {self.info.kind} file"
-                )
-            try:
-                self._cache[key] = read_column(self._h5, key)
-            except UnicodeDecodeError as exc:
-                raise DataFormatError(
-                    f"{self.path}: dataset {key}: expected UTF-8 strings, got invalid bytes "
-                    f"({exc.reason})"
-                ) from exc
-            except OSError as exc:
-                raise DataFormatError(
-                    f"{self.path}: cannot read {key} (corrupted?): {exc}"
-                ) from exc
-        return self._cache[key]
+        if key not in self._cache and key not in self._h5:
+            raise DataFormatError(
+                f"{self.path}: dataset {key} is not in this {self.info.kind} file"
+            )
+        return super()._column(key)
 
     @property
     def sample_ids(self) -> list[str]:
@@ -297,19 +279,11 @@ class SplitFile:
             raise DataFormatError(
                 f"{self.path}: dataset {key} is not in this {self.info.kind} file"
             )
-        try:
-            return self._h5[key][()] if rows is None else self._h5[key][rows]
-        except OSError as exc:
-            raise DataFormatError(f"{self.path}: cannot read {key} (corrupted?): {exc}") from exc
+        return self._read(key, () if rows is None else rows)
 
     # ---- typed samples -----------------------------------------------------------------
     def _row(self, key: str, i: int):
-        try:
-            return self._h5[key][i]
-        except OSError as exc:
-            raise DataFormatError(
-                f"{self.path}: cannot read {key} of sample row {i} (corrupted?): {exc}"
-            ) from exc
+        return self._read(key, i, f" of sample row {i}")
 
     def sample(self, i: int, *, with_after: bool = True) -> Sample:
         """Sample row ``i`` as a :class:`Sample`; labels are None in a public file."""
@@ -401,15 +375,6 @@ class SplitFile:
     def __iter__(self):
         for i in range(len(self)):
             yield self.sample(i)
-
-    def close(self) -> None:
-        self._h5.close()
-
-    def __enter__(self) -> SplitFile:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def open_split(path: str | os.PathLike) -> SplitFile:

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import h5py
 import numpy as np
+
+from cartbench.h5io import STR
 
 FORMAT_NAME = "cartbench-data"
 FORMAT_VERSION = 1
 FILE_KINDS = ("full", "public", "private")
-STR = h5py.string_dtype("utf-8")
 
 
 @dataclass(frozen=True)
@@ -99,6 +99,3 @@ def included(field: Field, file_kind: str, has_after: bool) -> bool:
         return field.kind in ("in", "row")
     return True
 
-
-def concrete_shape(field: Field, num_points: int) -> tuple[int, ...]:
-    return tuple(num_points if d == "N" else d for d in field.shape)

@@ -24,7 +24,7 @@ from cartbench.data.schema import (
     included,
 )
 from cartbench.errors import CartbenchError, DataFormatError
-from cartbench.h5io import AtomicTableFile
+from cartbench.h5io import AtomicTableFile, TableFileWriter
 from cartbench.tracks import check_track
 
 #: Inputs hashed into the fingerprint, in this order (README: "Fingerprint").
@@ -59,7 +59,7 @@ class Fingerprint:
         return "sha256:" + h.hexdigest()
 
 
-class SplitWriter:
+class SplitWriter(TableFileWriter):
     """Append samples to a new split file.
 
     ``SplitWriter(path, split=..., K=..., num_points=..., has_after=..., track=...,
@@ -94,20 +94,20 @@ class SplitWriter:
             has_after,
         )
         stored = {t: [f for f in fs if included(f, kind, has_after)] for t, fs in TABLES.items()}
-        self._h5 = AtomicTableFile(self.path, stored, self.num_points)
-        attrs = self._h5.attrs
-        attrs["format"] = FORMAT_NAME
-        attrs["format_version"] = FORMAT_VERSION
-        attrs["kind"] = kind
-        attrs["split"] = split
-        attrs["K"] = self.K
-        attrs["num_points"] = self.num_points
-        attrs["has_after"] = bool(has_after)
-        attrs["track"] = self.track
-        attrs["generator_id"] = generator_id
-        attrs["generator_config"] = json.dumps(generator_config, sort_keys=True)
-        attrs["cartbench_version"] = __version__
-        attrs["complete"] = False
+        attrs = {
+            "format": FORMAT_NAME,
+            "format_version": FORMAT_VERSION,
+            "kind": kind,
+            "split": split,
+            "K": self.K,
+            "num_points": self.num_points,
+            "has_after": bool(has_after),
+            "track": self.track,
+            "generator_id": generator_id,
+            "generator_config": json.dumps(generator_config, sort_keys=True),
+            "cartbench_version": __version__,
+        }
+        self._h5 = AtomicTableFile(self.path, stored, self.num_points, attrs)
         self._ids: set[str] = set()
         self._fingerprint = Fingerprint(self.K, self.num_points, self.track)
 
@@ -226,38 +226,16 @@ class SplitWriter:
         self._fingerprint.update("samples/points", np.asarray(s.points, np.float32))
         if self.has_after:
             self._fingerprint.update("samples/after_points", np.asarray(s.after_points, np.float32))
-        if self._h5.buffered("samples") >= self.FLUSH_EVERY:
-            self._h5.flush()
-
-    #: Samples buffered in memory between writes (one resize per dataset per flush).
-    FLUSH_EVERY = 64
-
-    def __len__(self) -> int:
-        return self._h5.rows["samples"]
+        self._sample_added()
 
     # -- sealing -----------------------------------------------------------------------
     @property
     def fingerprint(self) -> str:
         return self._fingerprint.hexdigest()
 
-    def close(self) -> Path:
-        """Write the fingerprint and the complete flag, then rename into place."""
-        return self._h5.seal(
-            {"num_samples": self._h5.rows["samples"], "fingerprint": self.fingerprint}
-        )
-
-    def abort(self) -> None:
-        """Drop the temporary file; nothing is left that could read as complete."""
-        self._h5.abort()
-
-    def __enter__(self) -> SplitWriter:
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
+    def _final_attrs(self) -> dict[str, object]:
+        """The sample count and the fingerprint."""
+        return {"num_samples": self._h5.rows["samples"], "fingerprint": self.fingerprint}
 
 
 def static_state_array(point_part: np.ndarray, part_states: dict[int, float]) -> np.ndarray:

@@ -3,8 +3,10 @@
 ``evaluate(pred_path, data_path)`` validates the prediction file first (errors refuse it;
 what the validator warns about is penalised), then scores every metric of
 ``cartbench/metrics/README.md`` in chunks of samples and returns an :class:`EvaluationResult`
-holding pandas DataFrames, one row per command and one per sample, so every table cell can be
-traced back to the rows behind it.
+holding the rows, one per command and one per sample, so every table cell can be traced back to
+the rows behind it: as NumPy columns (``command_rows``, ``sample_rows``, what the tables read)
+and as pandas DataFrames (``commands``, ``samples``, built on first access, so a run that only
+prints tables never imports pandas).
 """
 
 from __future__ import annotations
@@ -12,9 +14,9 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from cartbench import __version__
 from cartbench.data import JOINT_TYPE_NAMES, open_split
@@ -26,13 +28,20 @@ from cartbench.metrics.config import METRIC_CONFIG_NAME, metric_config
 from cartbench.predictions import ValidationReport, open_predictions, validate_against
 from cartbench.predictions.validate import DataInputs
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 
 @dataclass
 class EvaluationResult:
-    """Rows and provenance of one evaluation (tables: :mod:`cartbench.evaluation.tables`)."""
+    """Rows and provenance of one evaluation (tables: :mod:`cartbench.evaluation.tables`).
 
-    commands: pd.DataFrame
-    samples: pd.DataFrame
+    ``command_rows`` / ``sample_rows``: column name -> array, one entry per command row / per
+    sample row (in the data file's order); ``commands`` / ``samples`` are the same as DataFrames.
+    """
+
+    command_rows: dict[str, np.ndarray]
+    sample_rows: dict[str, np.ndarray]
     scores: BatchScores
     data_info: dict
     method: str
@@ -40,10 +49,38 @@ class EvaluationResult:
     validation: ValidationReport
     metric_config: dict = field(default_factory=metric_config)
     cartbench_version: str = __version__
+    _frames: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    @property
+    def num_samples(self) -> int:
+        return len(self.sample_rows["sample_id"])
+
+    @property
+    def num_commands(self) -> int:
+        return len(self.command_rows["sample_id"])
+
+    def _frame(self, name: str, rows: dict[str, np.ndarray]) -> pd.DataFrame:
+        if name not in self._frames:
+            import pandas as pd
+
+            self._frames[name] = pd.DataFrame(
+                {k: v.tolist() if k == "column" else v for k, v in rows.items()}
+            )
+        return self._frames[name]
+
+    @property
+    def commands(self) -> pd.DataFrame:
+        """One row per command row of the data file (a DataFrame of ``command_rows``)."""
+        return self._frame("commands", self.command_rows)
+
+    @property
+    def samples(self) -> pd.DataFrame:
+        """One row per sample of the data file (a DataFrame of ``sample_rows``)."""
+        return self._frame("samples", self.sample_rows)
 
     def dataset_ap(self, mask: np.ndarray | None = None) -> dict[str, float]:
         """AP50 / AP[.50:.95] (fractions) over the samples where ``mask`` (default all)."""
-        rows = np.arange(len(self.samples)) if mask is None else np.flatnonzero(np.asarray(mask))
+        rows = np.arange(self.num_samples) if mask is None else np.flatnonzero(np.asarray(mask))
         return dataset_ap(self.scores, rows)
 
 
@@ -95,24 +132,24 @@ def evaluate(
     srow = np.asarray(cmds["sample_row"], np.int64)
     jt = np.asarray(cmds["joint_type"], np.int64)
     jt_name = np.asarray(JOINT_TYPE_NAMES, dtype=object)[jt]
-    cmd_df = pd.DataFrame(
-        {
-            "sample_id": ids[srow],
-            "category": cats[srow],
-            "command_index": np.arange(len(srow))
-            - np.asarray(samples_tab["command_start"], np.int64)[srow],
-            "joint_type": jt_name,
-            "column": [f"{j}/{c}" for j, c in zip(jt_name, cats[srow], strict=True)],
-            "part_id": np.asarray(cmds["part_id"], np.int64),
-            "target_node": np.asarray(cmds["target_node"], np.int64),
-            "motion_gt": np.asarray(cmds["motion"], np.float64),
-            **{k: v for k, v in command.items() if k != "sign"},
-        }
-    )
-    smp_df = pd.DataFrame({"sample_id": ids, "category": cats, **sample})
+    cmd_rows = {
+        "sample_id": ids[srow],
+        "category": cats[srow],
+        "command_index": np.arange(len(srow))
+        - np.asarray(samples_tab["command_start"], np.int64)[srow],
+        "joint_type": jt_name,
+        "column": np.array(
+            [f"{j}/{c}" for j, c in zip(jt_name, cats[srow], strict=True)], dtype=object
+        ),
+        "part_id": np.asarray(cmds["part_id"], np.int64),
+        "target_node": np.asarray(cmds["target_node"], np.int64),
+        "motion_gt": np.asarray(cmds["motion"], np.float64),
+        **{k: v for k, v in command.items() if k != "sign"},
+    }
+    smp_rows = {"sample_id": ids, "category": cats, **sample}
     info_out = {k: v for k, v in info.items() if k != "path"}
     info_out["file"] = Path(data_path).name
-    return EvaluationResult(cmd_df, smp_df, scores, info_out, method, settings, report)
+    return EvaluationResult(cmd_rows, smp_rows, scores, info_out, method, settings, report)
 
 
 def write_rows(result: EvaluationResult, path: str | os.PathLike) -> list[Path]:

@@ -7,6 +7,8 @@ import math
 import os
 from pathlib import Path
 
+import numpy as np
+
 from cartbench.errors import CartbenchError
 from cartbench.evaluation import tables as tb
 from cartbench.evaluation.evaluate import EvaluationResult
@@ -249,9 +251,9 @@ def build_report(result: EvaluationResult, *, table3: bool | None = None) -> dic
         "table2": tb.table2(result),
         "by_state_node": tb.by_state_node(result),
         "overall": {
-            "samples": int(len(result.samples)),
-            "commands": int(len(result.commands)),
-            "mAP_pct": 100.0 * float(result.samples["shape_ap"].mean()),
+            "samples": result.num_samples,
+            "commands": result.num_commands,
+            "mAP_pct": 100.0 * float(np.mean(result.sample_rows["shape_ap"])),
             **{f"{k}_pct": 100.0 * v for k, v in result.dataset_ap().items()},
         },
     }

@@ -54,26 +54,36 @@ def _avg(cells: dict[str, float | None], keys) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
+def _groups(labels: np.ndarray) -> dict[str, np.ndarray]:
+    """Row indices (ascending) of each distinct label."""
+    labels = np.asarray(labels, dtype=object)
+    if len(labels) == 0:
+        return {}
+    uniq, inverse = np.unique(labels.astype(str), return_inverse=True)
+    order = np.argsort(inverse, kind="stable")
+    bounds = np.searchsorted(inverse[order], np.arange(len(uniq) + 1))
+    return {str(u): order[bounds[i] : bounds[i + 1]] for i, u in enumerate(uniq)}
+
+
 def table1_columns(result: EvaluationResult) -> list[str]:
     """The paper's eleven columns, then any other (joint type, category) present, sorted."""
-    present = sorted(set(result.commands["column"]))
+    present = sorted(set(result.command_rows["column"]))
     return [*TABLE1_COLUMNS, *(c for c in present if c not in TABLE1_COLUMNS)]
 
 
 def table1(result: EvaluationResult) -> dict:
     """``{"columns": [...], "rows": {key: {column: value, "avg": ..., ...}}, "count": {...}}``."""
-    cmd = result.commands
+    cmd = result.command_rows
     cols = table1_columns(result)
-    groups = {c: g for c, g in cmd.groupby("column", sort=True)}
+    groups = _groups(cmd["column"])
     rows = {}
     for key, (_label, field, types, scale) in TABLE1_ROWS.items():
         cells: dict[str, float | None] = {}
+        values = np.asarray(cmd[field]).astype(np.float64)
         for c in cols:
             g = groups.get(c)
             applies = c.split("/")[0] in types
-            cells[c] = (
-                _mean(g[field].astype(np.float64) * scale) if applies and g is not None else None
-            )
+            cells[c] = _mean(values[g] * scale) if applies and g is not None else None
         if key == "motion":
             cells["avg_revolute"] = _avg(cells, [c for c in cols if c.startswith("revolute/")])
             cells["avg_prismatic"] = _avg(cells, [c for c in cols if c.startswith("prismatic/")])
@@ -81,39 +91,41 @@ def table1(result: EvaluationResult) -> dict:
             cells["avg"] = _avg(cells, cols)
         rows[key] = cells
     count = {c: int(len(groups[c])) if c in groups else 0 for c in cols}
-    pen_cmd = cmd[["penalised_type", "penalised_axis", "penalised_pivot", "penalised_motion"]].any(
-        axis=1
-    )
-    penalised = {c: int(pen_cmd[cmd["column"] == c].sum()) for c in cols}
+    pen_cmd = np.zeros(result.num_commands, bool)
+    for name in ("penalised_type", "penalised_axis", "penalised_pivot", "penalised_motion"):
+        pen_cmd |= np.asarray(cmd[name], bool)
+    penalised = {c: int(pen_cmd[groups[c]].sum()) if c in groups else 0 for c in cols}
     return {"columns": cols, "rows": rows, "commands": count, "penalised_commands": penalised}
 
 
 def table2_columns(result: EvaluationResult) -> list[str]:
-    present = sorted(set(result.samples["category"]))
+    present = sorted(set(result.sample_rows["category"]))
     return [*CATEGORIES, *(c for c in present if c not in CATEGORIES)]
 
 
 def table2(result: EvaluationResult) -> dict:
     """Per category: mAP (per-shape AP, %), AP50 / AP[.50:.95] (dataset-level, %), matched IoU (%),
     displacement (D); Avg over categories with samples."""
-    smp = result.samples
+    smp = result.sample_rows
     cols = table2_columns(result)
     rows: dict[str, dict[str, float | None]] = {
         k: {} for k in ("mAP_pct", "AP50_pct", "AP50_95_pct", "matched_iou_pct", "displacement_D")
     }
+    groups = _groups(smp["category"])
     for c in cols:
-        mask = (smp["category"] == c).to_numpy()
-        if not mask.any():
+        g = groups.get(c)
+        if g is None:
             for r in rows.values():
                 r[c] = None
             continue
-        g = smp[mask]
+        mask = np.zeros(result.num_samples, bool)
+        mask[g] = True
         ap = result.dataset_ap(mask)
-        rows["mAP_pct"][c] = 100.0 * _mean(g["shape_ap"])
+        rows["mAP_pct"][c] = 100.0 * _mean(smp["shape_ap"][g])
         rows["AP50_pct"][c] = 100.0 * ap["AP50"] if np.isfinite(ap["AP50"]) else None
         rows["AP50_95_pct"][c] = 100.0 * ap["AP50:95"] if np.isfinite(ap["AP50:95"]) else None
-        rows["matched_iou_pct"][c] = 100.0 * _mean(g["matched_iou"])
-        rows["displacement_D"][c] = _mean(g["displacement_D"])
+        rows["matched_iou_pct"][c] = 100.0 * _mean(smp["matched_iou"][g])
+        rows["displacement_D"][c] = _mean(smp["displacement_D"][g])
     for r in rows.values():
         r["avg"] = _avg(r, cols)
     return {"columns": cols, "rows": rows}
@@ -121,16 +133,16 @@ def table2(result: EvaluationResult) -> dict:
 
 def table3(result: EvaluationResult) -> dict:
     """Unseen categories (oven, fridge): mAP %, axis deg, position D, motion deg (revolute)."""
-    smp, cmd = result.samples, result.commands
+    smp, cmd = result.sample_rows, result.command_rows
     out = {}
     for c in TABLE3_CATEGORIES:
-        g = smp[smp["category"] == c]
-        r = cmd[(cmd["category"] == c) & (cmd["joint_type"] == "revolute")]
+        g = np.flatnonzero(smp["category"] == c)
+        r = np.flatnonzero((cmd["category"] == c) & (cmd["joint_type"] == "revolute"))
         out[c] = {
-            "mAP_pct": 100.0 * _mean(g["shape_ap"]) if len(g) else None,
-            "axis_direction_deg": _mean(r["axis_deg"]),
-            "axis_position_D": _mean(r["position_D"]),
-            "motion_deg": _mean(r["motion_error"]),
+            "mAP_pct": 100.0 * _mean(smp["shape_ap"][g]) if len(g) else None,
+            "axis_direction_deg": _mean(cmd["axis_deg"][r]),
+            "axis_position_D": _mean(cmd["position_D"][r]),
+            "motion_deg": _mean(cmd["motion_error"][r]),
         }
     return {
         "columns": ["mAP_pct", "axis_direction_deg", "axis_position_D", "motion_deg"],
@@ -146,15 +158,17 @@ def by_state_node(result: EvaluationResult) -> dict:
     """Per target node k (Fig. 7 for K = 5): commands, revolute motion error (mean and median,
     deg; the angle between the manipulated and the true state), the share of revolute commands
     within :data:`FIGURE7_WITHIN_DEG` (%), and prismatic motion error (mean, D)."""
-    cmd = result.commands
-    K = int(result.data_info.get("K", int(cmd["target_node"].max()) + 1 if len(cmd) else 0))
+    cmd = result.command_rows
+    node = np.asarray(cmd["target_node"], np.int64)
+    K = int(result.data_info.get("K", int(node.max()) + 1 if len(node) else 0))
+    motion = np.asarray(cmd["motion_error"]).astype(np.float64)
     rows = {}
     for k in range(K):
-        g = cmd[cmd["target_node"] == k]
-        rev = g[g["joint_type"] == "revolute"]["motion_error"].astype(np.float64)
-        pri = g[g["joint_type"] == "prismatic"]["motion_error"].astype(np.float64)
+        at = node == k
+        rev = motion[at & (cmd["joint_type"] == "revolute")]
+        pri = motion[at & (cmd["joint_type"] == "prismatic")]
         rows[str(k)] = {
-            "commands": int(len(g)),
+            "commands": int(at.sum()),
             "revolute_commands": int(len(rev)),
             "motion_revolute_deg": _mean(rev),
             "motion_revolute_median_deg": float(np.median(rev)) if len(rev) else None,
@@ -167,13 +181,13 @@ def by_state_node(result: EvaluationResult) -> dict:
 
 def penalised_counts(result: EvaluationResult) -> dict[str, dict[str, int]]:
     """Per category: samples, penalised samples (any penalty), unanswered samples."""
-    smp = result.samples
+    smp = result.sample_rows
     out = {}
-    for c, g in smp.groupby("category", sort=True):
-        out[str(c)] = {
+    for c, g in _groups(smp["category"]).items():
+        out[c] = {
             "samples": int(len(g)),
-            "penalised": int(g["penalised"].sum()),
-            "missing": int((~g["answered"].astype(bool)).sum()),
+            "penalised": int(np.asarray(smp["penalised"])[g].sum()),
+            "missing": int((~np.asarray(smp["answered"], bool)[g]).sum()),
         }
     return out
 

@@ -4,9 +4,11 @@ The samples are cut into chunks of ``chunk_size`` rows. Each finished chunk is s
 ``.npz`` shard in a hidden work folder next to the output (``.<OUT name>.work/``), written
 under a temporary name and renamed into place, so a shard that exists is complete. A rerun
 with the same method, settings, data, seed, batch size and chunk size skips the finished chunks;
-any other run discards them. The output is always assembled from the shards, in row order,
-through :class:`~cartbench.predictions.PredictionWriter`, so a resumed run gives the same
-arrays as an uninterrupted one. Per-sample latency (ms) goes to ``OUT.latency.csv``; the
+any other run discards them. Each answer is checked once, as the chunk finishes, by
+:func:`~cartbench.predictions.writer.check_sample`, and the shard holds it encoded as the
+prediction file stores it. The output is always assembled from the shards, in row order,
+through :meth:`~cartbench.predictions.PredictionWriter.add_checked`, so a resumed run gives the
+same arrays as an uninterrupted one. Per-sample latency (ms) goes to ``OUT.latency.csv``; the
 prediction format has no place for it, and timings would make the file differ between runs.
 
 Randomness: each sample gets ``InputSample.rng()`` (seeded from run seed and row); torch, when
@@ -20,16 +22,17 @@ import json
 import os
 import shutil
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from cartbench.data import JOINT_TYPE_NAMES, open_split
+from cartbench.data import open_split
 from cartbench.errors import CartbenchError
 from cartbench.harness.checkpoints import Checkpoint, check_compatible, read_checkpoint
 from cartbench.harness.runtime import check_device, seed_everything
-from cartbench.predictions.writer import CommandPrediction, PredictionWriter
+from cartbench.predictions.writer import CheckedSample, PredictionWriter, check_sample
 from cartbench.predictor import (
     InputCommand,
     InputSample,
@@ -38,7 +41,7 @@ from cartbench.predictor import (
     get_method,
 )
 
-WORK_FORMAT = "cartbench-predict-work/1"
+WORK_FORMAT = "cartbench-predict-work/2"
 
 
 @dataclass
@@ -154,73 +157,67 @@ def _input_views(f, rows: range, *, pair: bool, labels: bool, seed: int,
     return out
 
 
-def _pack(name: str, samples: list[InputSample], outputs: list, latency_ms: list[float],
-          batch_ids: list[int], batch_sizes: list[int]) -> dict[str, np.ndarray]:
-    """One chunk's outputs as arrays, checking each output's shape and command count."""
-    n_pts = samples[0].num_points
-    part = np.zeros((len(samples), n_pts), np.int16)
-    cmd = {"joint_type": [], "axis": [], "pivot": [], "motion": [], "count": []}
-    conf = {"row": [], "part": [], "value": []}
-    man_row, man_pts = [], []
-    for j, (s, o) in enumerate(zip(samples, outputs, strict=True)):
+def _checked(name: str, samples: list[InputSample], outputs: list) -> list[CheckedSample]:
+    """Each method output checked once, here in the worker, and encoded as the prediction file
+    stores it (:func:`~cartbench.predictions.writer.check_sample`)."""
+    out = []
+    for s, o in zip(samples, outputs, strict=True):
         where = f"method {name!r}, sample {s.sample_id!r}"
         if not isinstance(o, SamplePredictionOut):
             raise CartbenchError(f"{where}: expected a SamplePredictionOut, got "
                                  f"{type(o).__name__}")
-        labels = np.asarray(o.point_part)
-        if labels.shape != (n_pts,) or labels.dtype.kind not in "iub":
-            raise CartbenchError(f"{where}: expected integer point_part of shape ({n_pts},), "
-                                 f"got {labels.dtype} {labels.shape}")
-        if labels.size and (labels.min() < 0 or labels.max() > np.iinfo(np.int16).max):
-            raise CartbenchError(f"{where}: expected part ids in 0..32767, got "
-                                 f"{labels.min()}..{labels.max()}")
-        part[j] = labels
         if len(o.commands) != len(s.commands):
             raise CartbenchError(f"{where}: expected {len(s.commands)} command predictions, "
                                  f"got {len(o.commands)}")
-        for k, c in enumerate(o.commands):
-            if not isinstance(c, CommandPrediction):
-                raise CartbenchError(f"{where}: expected CommandPrediction for command {k}, "
-                                     f"got {type(c).__name__}")
-            axis = np.asarray(c.axis, np.float64).reshape(-1)
-            pivot = (np.full(3, np.nan) if c.pivot is None
-                     else np.asarray(c.pivot, np.float64).reshape(-1))
-            if axis.shape != (3,) or pivot.shape != (3,):
-                raise CartbenchError(f"{where}: expected axis and pivot of shape (3,) in "
-                                     f"command {k}, got {axis.shape} and {pivot.shape}")
-            cmd["joint_type"].append(c.type_code())
-            cmd["axis"].append(axis)
-            cmd["pivot"].append(pivot)
-            cmd["motion"].append(float(c.motion))
-        cmd["count"].append(len(o.commands))
-        for pid, value in sorted((o.part_confidence or {}).items()):
-            conf["row"].append(j)
-            conf["part"].append(int(pid))
-            conf["value"].append(float(value))
-        if o.manipulated_points is not None:
-            mp = np.asarray(o.manipulated_points, np.float32)
-            if mp.shape != (n_pts, 3):
-                raise CartbenchError(f"{where}: expected manipulated_points of shape "
-                                     f"({n_pts}, 3), got {mp.shape}")
-            man_row.append(j)
-            man_pts.append(mp)
+        out.append(check_sample(s.sample_id, o.point_part, o.commands, o.part_confidence,
+                                o.manipulated_points, num_points=s.num_points, where=where))
+    return out
+
+
+def _pack(samples: list[InputSample], checked: list[CheckedSample], latency_ms: list[float],
+          batch_ids: list[int], batch_sizes: list[int]) -> dict[str, np.ndarray]:
+    """One chunk's checked answers and timings as the arrays of its shard."""
+    n_pts = samples[0].num_points
+    man = [(j, c.manipulated_points) for j, c in enumerate(checked)
+           if c.manipulated_points is not None]
     return {
         "row": np.array([s.row for s in samples], np.int64),
-        "point_part": part,
-        "cmd_count": np.array(cmd["count"], np.int64),
-        "joint_type": np.array(cmd["joint_type"], np.uint8),
-        "axis": np.array(cmd["axis"], np.float64).reshape(-1, 3),
-        "pivot": np.array(cmd["pivot"], np.float64).reshape(-1, 3),
-        "motion": np.array(cmd["motion"], np.float64),
-        "conf_row": np.array(conf["row"], np.int64),
-        "conf_part": np.array(conf["part"], np.int64),
-        "conf_value": np.array(conf["value"], np.float64),
-        "man_row": np.array(man_row, np.int64),
-        "man_points": np.array(man_pts, np.float32).reshape(-1, n_pts, 3),
+        "point_part": np.stack([c.point_part for c in checked]),
+        "cmd_count": np.array([len(c.joint_type) for c in checked], np.int64),
+        "joint_type": np.concatenate([c.joint_type for c in checked]),
+        "axis": np.concatenate([c.axis for c in checked]),
+        "pivot": np.concatenate([c.pivot for c in checked]),
+        "motion": np.concatenate([c.motion for c in checked]),
+        "conf_row": np.repeat(np.arange(len(checked), dtype=np.int64),
+                              [len(c.part_id) for c in checked]),
+        "conf_part": np.concatenate([c.part_id for c in checked]),
+        "conf_value": np.concatenate([c.confidence for c in checked]),
+        "man_row": np.array([j for j, _ in man], np.int64),
+        "man_points": np.array([m for _, m in man], np.float32).reshape(-1, n_pts, 3),
         "latency_ms": np.array(latency_ms, np.float64),
         "batch": np.array(batch_ids, np.int64),
         "batch_size": np.array(batch_sizes, np.int64),
     }
+
+
+def _unpack(a: dict[str, np.ndarray], sample_ids: np.ndarray) -> Iterator[CheckedSample]:
+    """The checked answers of a shard, in row order (the inverse of :func:`_pack`)."""
+    starts = np.concatenate([[0], np.cumsum(a["cmd_count"])])
+    for j, row in enumerate(a["row"]):
+        cmd = slice(int(starts[j]), int(starts[j + 1]))
+        conf = a["conf_row"] == j
+        man = np.flatnonzero(a["man_row"] == j)
+        yield CheckedSample(
+            sample_id=str(sample_ids[row]),
+            point_part=a["point_part"][j],
+            joint_type=a["joint_type"][cmd],
+            axis=a["axis"][cmd],
+            pivot=a["pivot"][cmd],
+            motion=a["motion"][cmd],
+            part_id=a["conf_part"][conf],
+            confidence=a["conf_value"][conf],
+            manipulated_points=a["man_points"][man[0]] if len(man) else None,
+        )
 
 
 def _save_shard(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -354,8 +351,8 @@ def predict(
                     batch_ids += [c * chunk_size + b0] * len(batch)
                     sizes += [len(batch)] * len(batch)
                     bar.update(len(batch))
-                _save_shard(shards[c], _pack(cls.name, samples, outputs, latency,
-                                             batch_ids, sizes))
+                _save_shard(shards[c], _pack(samples, _checked(cls.name, samples, outputs),
+                                             latency, batch_ids, sizes))
         finally:
             bar.close()
     _assemble(out, info, cls.name, settings, shards, cols["sample_id"])
@@ -366,31 +363,16 @@ def predict(
 
 def _assemble(out: Path, info, method: str, settings: dict, shards: list[Path],
               sample_ids: np.ndarray) -> None:
+    """Write the prediction file from the shards' checked answers, and the latency CSV."""
     lat_rows = []
     with PredictionWriter(out, info, method=method, settings=settings) as w:
         for path in shards:
             with np.load(path) as z:
                 a = {k: z[k] for k in z.files}
-            starts = np.concatenate([[0], np.cumsum(a["cmd_count"])])
-            for j, row in enumerate(a["row"]):
-                sid = str(sample_ids[row])
-                commands = [
-                    CommandPrediction(
-                        JOINT_TYPE_NAMES[int(a["joint_type"][r])]
-                        if int(a["joint_type"][r]) < len(JOINT_TYPE_NAMES)
-                        else int(a["joint_type"][r]),
-                        a["axis"][r], a["pivot"][r], float(a["motion"][r]),
-                    )
-                    for r in range(int(starts[j]), int(starts[j + 1]))
-                ]
-                sel = a["conf_row"] == j
-                conf = {int(p): float(v)
-                        for p, v in zip(a["conf_part"][sel], a["conf_value"][sel], strict=True)}
-                man = np.flatnonzero(a["man_row"] == j)
-                w.add(sid, a["point_part"][j], commands, part_confidence=conf or None,
-                      manipulated_points=a["man_points"][man[0]] if len(man) else None)
-                lat_rows.append((sid, int(row), int(a["batch"][j]), int(a["batch_size"][j]),
-                                 float(a["latency_ms"][j])))
+            for j, sample in enumerate(_unpack(a, sample_ids)):
+                w.add_checked(sample)
+                lat_rows.append((sample.sample_id, int(a["row"][j]), int(a["batch"][j]),
+                                 int(a["batch_size"][j]), float(a["latency_ms"][j])))
     lat = latency_path(out)
     tmp = lat.with_name(f".{lat.name}.tmp-{os.getpid()}")
     with open(tmp, "w", newline="") as fh:

@@ -17,6 +17,7 @@ from cartbench.codes import PRISMATIC, REVOLUTE
 from cartbench.metrics import axis as axm
 from cartbench.metrics import manipulation as mm
 from cartbench.metrics import motion as mo
+from cartbench.metrics import point_pass
 from cartbench.metrics import segmentation as seg
 from cartbench.metrics.penalties import (
     PENALTY_AXIS_DEG,
@@ -164,22 +165,145 @@ def _pred_transforms(
     return R, t, ok
 
 
-def _point_commands(
-    index: np.ndarray, ids: np.ndarray, cmd_local: np.ndarray, slot: np.ndarray, ok: np.ndarray
+def _slot_commands(
+    cmd_local: np.ndarray, slot: np.ndarray, ok: np.ndarray, num_samples: int, num_slots: int
 ) -> np.ndarray:
-    """(S, N) command row moving each point (-1: none); the first command of a slot wins."""
-    S, L = ids.shape
-    lut = np.full(S * L, -1, np.int64)
-    key = cmd_local * L + slot
+    """(S, L) command row (local to the chunk) moving each label slot, -1 for none; the first
+    usable command naming a slot wins."""
+    lut = np.full(num_samples * num_slots, -1, np.int64)
+    key = cmd_local * num_slots + slot
     rows = np.arange(len(key))[ok]
     if len(rows):
         uniq, first = np.unique(key[rows], return_index=True)
         lut[uniq] = rows[first]
-    return lut[np.arange(S)[:, None] * L + index]
+    return lut.reshape(num_samples, num_slots)
+
+
+def _transform_slots(commands: np.ndarray, slot: np.ndarray, identity: int) -> np.ndarray:
+    """Transform slot of each label slot's command (``identity`` where no command moves it)."""
+    if len(slot) == 0:
+        return np.full(commands.shape, identity, np.int64)
+    return np.where(commands >= 0, slot[np.maximum(commands, 0)], identity)
+
+
+@dataclass
+class _Chunk:
+    """One chunk of shapes ``a:b`` (command rows ``ca:cb``) with its label slots and transforms."""
+
+    a: int
+    b: int
+    ca: int
+    cb: int
+    confusion: seg.Confusion
+    pred_slot: np.ndarray
+    gt_slot: np.ndarray
+    gt_commands: np.ndarray
+    pred_transform: np.ndarray
+    gt_transform: np.ndarray
+    R_pred: np.ndarray
+    t_pred: np.ndarray
+    R_gt: np.ndarray
+    t_gt: np.ndarray
+
+
+def _chunk_slots(truth: TruthBatch, pred: PredictionBatch, moves: np.ndarray, a: int, b: int,
+                 ca: int, cb: int, transforms: tuple[np.ndarray, ...]) -> tuple[_Chunk, np.ndarray]:
+    """Label slots of shapes ``a:b``, which transform moves each slot, and the displacement
+    error (D) with the point counts of the confusion from one pass over the points."""
+    answered = np.asarray(pred.answered[a:b], bool)
+    plab = np.asarray(pred.point_part[a:b])
+    if not answered.all():
+        plab = np.where(answered[:, None], plab, 0)
+    pi, pids = seg.label_slots(plab)
+    gi, gids = seg.label_slots(truth.point_part[a:b])
+    n_s = b - a
+    local = np.asarray(truth.cmd_sample[ca:cb], np.int64) - a
+    pidx = np.asarray(truth.cmd_point_index[ca:cb], np.int64)
+    # Which points each side moves: the predicted part under each command's point, the true
+    # commanded part.
+    pslot = pi[local, pidx]
+    p_ok = moves[ca:cb] & (pids[local, pslot] > 0)
+    gmatch = gids[local] == np.asarray(truth.cmd_part_id[ca:cb])[:, None]
+    pc = _slot_commands(local, pslot, p_ok, n_s, pids.shape[1])
+    gc = _slot_commands(local, gmatch.argmax(axis=1), gmatch.any(axis=1), n_s, gids.shape[1])
+    R_pr, t_pr, R_gt, t_gt = transforms
+    Rp_s, tp_s, slot = mm.slot_transforms(local, R_pr[ca:cb], t_pr[ca:cb], n_s)
+    Rg_s, tg_s, _ = mm.slot_transforms(local, R_gt[ca:cb], t_gt[ca:cb], n_s)
+    ident = Rp_s.shape[1] - 1
+    ptr, gtr = _transform_slots(pc, slot, ident), _transform_slots(gc, slot, ident)
+    pts = truth.points[a:b]
+    counts, disp = point_pass.counts_and_displacement(
+        pi, gi, pids.shape[1], gids.shape[1], pts, ptr, gtr, Rp_s, tp_s, Rg_s, tg_s
+    )
+    bad = np.flatnonzero(~np.isfinite(disp))
+    if len(bad):  # an overflowing prediction scores "nothing moved" (a penalty)
+        _, disp[bad] = point_pass.counts_and_displacement(
+            pi[bad], gi[bad], pids.shape[1], gids.shape[1], pts[bad],
+            np.full_like(ptr[bad], ident), gtr[bad], Rp_s[bad], tp_s[bad], Rg_s[bad], tg_s[bad],
+        )
+    c = seg.Confusion(counts, pids, gids)
+    chunk = _Chunk(a, b, ca, cb, c, pi, gi, gc, ptr, gtr, Rp_s, tp_s, Rg_s, tg_s)
+    return chunk, disp
+
+
+def _segmentation_scores(ch: _Chunk, pred: PredictionBatch, out: dict, inst: dict) -> None:
+    """Per-shape AP, matched IoU, part counts and the predicted instances of one chunk."""
+    a, b, c = ch.a, ch.b, ch.confusion
+    iou = seg.iou_matrix(c)
+    out["shape_ap"][a:b] = seg.per_shape_ap(c, iou)
+    out["matched_iou"][a:b] = seg.matched_mean_iou(c, iou)
+    out["num_gt_parts"][a:b] = c.gt_movable.sum(axis=1)
+    out["num_pred_parts"][a:b] = c.pred_movable.sum(axis=1)
+    cs = np.asarray(pred.conf_sample)
+    qsel = (cs >= a) & (cs < b)
+    conf = seg.confidence_matrix(
+        c, cs[qsel] - a, np.asarray(pred.conf_part)[qsel], np.asarray(pred.conf_value)[qsel]
+    )
+    tp = seg.greedy_matches(c, iou, conf)
+    sr, sl = np.nonzero(c.pred_movable)
+    inst["sample_row"].append(sr + a)
+    inst["part_id"].append(c.pred_ids[sr, sl])
+    inst["confidence"].append(conf[sr, sl])
+    inst["tp"].append(tp[sr, sl])
+
+
+def _manipulated_scores(ch: _Chunk, truth: TruthBatch, pred: PredictionBatch,
+                        R_gt: np.ndarray, t_gt: np.ndarray, disp: np.ndarray,
+                        cloud_penalised: np.ndarray) -> None:
+    """Displacement (D) of the given manipulated clouds of one chunk against the true cloud."""
+    a, b = ch.a, ch.b
+    given = np.asarray(pred.has_manipulated[a:b], bool) & np.asarray(pred.answered[a:b], bool)
+    if not given.any():
+        return
+    rows = np.flatnonzero(given)
+    gc = ch.gt_commands[rows[:, None], ch.gt_slot[rows]]
+    pts = truth.points[a:b][given]
+    true_cloud = mm.apply_transforms(pts, np.where(gc >= 0, gc + ch.ca, -1), R_gt, t_gt)
+    cloud = np.asarray(pred.manipulated[a:b][given], np.float64)
+    cloud_ok = usable(cloud).all(axis=(1, 2))
+    err = mm.cloud_displacement_error(np.where(cloud_ok[:, None, None], cloud, 0.0), true_cloud)
+    # A non-finite or out-of-range given cloud scores "nothing moved" (a penalty).
+    fallback = mm.cloud_displacement_error(np.asarray(pts, np.float64), true_cloud)
+    disp[given] = np.where(cloud_ok, err, fallback)
+    cloud_penalised[rows + a] = ~cloud_ok
+
+
+def _instances(inst: dict, S: int) -> dict[str, np.ndarray]:
+    T = len(seg.AP_THRESHOLDS)
+    return {
+        "sample_row": np.concatenate(inst["sample_row"]) if S else np.zeros(0, np.int64),
+        "part_id": np.concatenate(inst["part_id"]) if S else np.zeros(0, np.int64),
+        "confidence": np.concatenate(inst["confidence"]) if S else np.zeros(0),
+        "tp": np.concatenate(inst["tp"]) if S else np.zeros((0, T), bool),
+    }
 
 
 def score_batch(truth: TruthBatch, pred: PredictionBatch, chunk: int = 1024) -> BatchScores:
-    """Every metric for every command row and every shape, in chunks of ``chunk`` shapes."""
+    """Every metric for every command row and every shape, in chunks of ``chunk`` shapes.
+
+    The points are visited once per chunk (:mod:`cartbench.metrics.point_pass`); everything
+    else works on per-shape and per-command arrays, with no loop over shapes.
+    """
     S = truth.point_part.shape[0]
     cmd = score_commands(truth, pred)
     R_gt, t_gt = mm.rigid_transforms(
@@ -191,74 +315,19 @@ def score_batch(truth: TruthBatch, pred: PredictionBatch, chunk: int = 1024) -> 
     R_pr, t_pr, moves = _pred_transforms(pred, cmd["answered"])
     answered = np.asarray(pred.answered, bool)
     out = {k: np.zeros(S) for k in ("shape_ap", "matched_iou", "displacement_D")}
+    out["num_gt_parts"] = np.zeros(S, np.int64)
+    out["num_pred_parts"] = np.zeros(S, np.int64)
     cloud_penalised = np.zeros(S, bool)
-    n_gt = np.zeros(S, np.int64)
-    n_pred = np.zeros(S, np.int64)
     inst = {"sample_row": [], "part_id": [], "confidence": [], "tp": []}
     cs = np.asarray(truth.cmd_sample, np.int64)
+    with_clouds = pred.manipulated is not None and pred.has_manipulated is not None
     for a in range(0, S, chunk):
         b = min(S, a + chunk)
-        ca, cb = np.searchsorted(cs, a), np.searchsorted(cs, b)
-        plab = np.where(answered[a:b, None], np.asarray(pred.point_part[a:b]), 0)
-        c = seg.confusion(plab, truth.point_part[a:b])
-        iou = seg.iou_matrix(c)
-        out["shape_ap"][a:b] = seg.per_shape_ap(c, iou)
-        out["matched_iou"][a:b] = seg.matched_mean_iou(c, iou)
-        n_gt[a:b] = c.gt_movable.sum(axis=1)
-        n_pred[a:b] = c.pred_movable.sum(axis=1)
-        qsel = (pred.conf_sample >= a) & (pred.conf_sample < b)
-        conf = seg.confidence_matrix(
-            c,
-            np.asarray(pred.conf_sample)[qsel] - a,
-            np.asarray(pred.conf_part)[qsel],
-            np.asarray(pred.conf_value)[qsel],
-        )
-        tp = seg.greedy_matches(c, iou, conf)
-        sr, sl = np.nonzero(c.pred_movable)
-        inst["sample_row"].append(sr + a)
-        inst["part_id"].append(c.pred_ids[sr, sl])
-        inst["confidence"].append(conf[sr, sl])
-        inst["tp"].append(tp[sr, sl])
-
-        # Which points each side moves: the predicted part under each command's point, the
-        # true commanded part.
-        local = cs[ca:cb] - a
-        pidx = np.asarray(truth.cmd_point_index[ca:cb], np.int64)
-        pslot = c.pred_index[local, pidx]
-        p_ok = moves[ca:cb] & (c.pred_ids[local, pslot] > 0)
-        pc = _point_commands(c.pred_index, c.pred_ids, local, pslot, p_ok)
-        gmatch = c.gt_ids[local] == np.asarray(truth.cmd_part_id[ca:cb])[:, None]
-        gslot = gmatch.argmax(axis=1)
-        gc = _point_commands(c.gt_index, c.gt_ids, local, gslot, gmatch.any(axis=1))
-        n_s = b - a
-        Rp_s, tp_s, slot = mm.slot_transforms(local, R_pr[ca:cb], t_pr[ca:cb], n_s)
-        Rg_s, tg_s, _ = mm.slot_transforms(local, R_gt[ca:cb], t_gt[ca:cb], n_s)
-        ident = Rp_s.shape[1] - 1
-        pslot_pt = np.where(pc >= 0, slot[np.maximum(pc, 0)] if len(slot) else ident, ident)
-        gslot_pt = np.where(gc >= 0, slot[np.maximum(gc, 0)] if len(slot) else ident, ident)
-        pts = truth.points[a:b]
-        disp = mm.displacement_error(pts, pslot_pt, Rp_s, tp_s, gslot_pt, Rg_s, tg_s)
-        bad = np.flatnonzero(~np.isfinite(disp))
-        if len(bad):  # an overflowing prediction scores "nothing moved" (a penalty)
-            still = np.full_like(pslot_pt[bad], ident)
-            disp[bad] = mm.displacement_error(pts[bad], still, Rp_s[bad], tp_s[bad],
-                                              gslot_pt[bad], Rg_s[bad], tg_s[bad])
-        if pred.manipulated is not None and pred.has_manipulated is not None:
-            given = np.asarray(pred.has_manipulated[a:b], bool) & answered[a:b]
-            if given.any():
-                true_cloud = mm.apply_transforms(
-                    pts[given], np.where(gc[given] >= 0, gc[given] + ca, -1), R_gt, t_gt
-                )
-                cloud = np.asarray(pred.manipulated[a:b][given], np.float64)
-                cloud_ok = usable(cloud).all(axis=(1, 2))
-                err = mm.cloud_displacement_error(np.where(cloud_ok[:, None, None], cloud, 0.0),
-                                                  true_cloud)
-                # A non-finite or out-of-range given cloud scores "nothing moved" (a penalty).
-                fallback = mm.cloud_displacement_error(
-                    np.asarray(pts[given], np.float64), true_cloud
-                )
-                disp[given] = np.where(cloud_ok, err, fallback)
-                cloud_penalised[np.flatnonzero(given) + a] = ~cloud_ok
+        ca, cb = int(np.searchsorted(cs, a)), int(np.searchsorted(cs, b))
+        ch, disp = _chunk_slots(truth, pred, moves, a, b, ca, cb, (R_pr, t_pr, R_gt, t_gt))
+        _segmentation_scores(ch, pred, out, inst)
+        if with_clouds:
+            _manipulated_scores(ch, truth, pred, R_gt, t_gt, disp, cloud_penalised)
         out["displacement_D"][a:b] = disp
     penalised_cmd = (
         cmd["penalised_type"]
@@ -272,22 +341,17 @@ def score_batch(truth: TruthBatch, pred: PredictionBatch, chunk: int = 1024) -> 
         | (np.bincount(cs, weights=penalised_cmd, minlength=S) > 0)
     )
     sample = {
-        **out,
+        "shape_ap": out["shape_ap"],
+        "matched_iou": out["matched_iou"],
+        "displacement_D": out["displacement_D"],
         "answered": answered,
         "penalised": penalised,
-        "num_gt_parts": n_gt,
-        "num_pred_parts": n_pred,
+        "num_gt_parts": out["num_gt_parts"],
+        "num_pred_parts": out["num_pred_parts"],
     }
     if pred.has_manipulated is not None:
         sample["cloud_given"] = np.asarray(pred.has_manipulated, bool) & answered
-    T = len(seg.AP_THRESHOLDS)
-    instances = {
-        "sample_row": np.concatenate(inst["sample_row"]) if S else np.zeros(0, np.int64),
-        "part_id": np.concatenate(inst["part_id"]) if S else np.zeros(0, np.int64),
-        "confidence": np.concatenate(inst["confidence"]) if S else np.zeros(0),
-        "tp": np.concatenate(inst["tp"]) if S else np.zeros((0, T), bool),
-    }
-    return BatchScores(command=cmd, sample=sample, instances=instances)
+    return BatchScores(command=cmd, sample=sample, instances=_instances(inst, S))
 
 
 def dataset_ap(scores: BatchScores, sample_rows: np.ndarray) -> dict[str, float]:

@@ -6,7 +6,7 @@ Labels are integer part ids per point: 0 is the static part, any positive id a m
 
 - per-shape AP (RPM-Net's ``ComputeAP``; the Table 2 number), static part included;
 - dataset-level, score-ranked AP at IoU thresholds (AP50, AP[.50:.95]) over movable parts;
-- matched mean part IoU (Hungarian matching of movable parts).
+- matched mean part IoU (optimal one-to-one matching of movable parts).
 
 IoU thresholds are strict (``IoU > t``) everywhere.
 """
@@ -14,14 +14,23 @@ IoU thresholds are strict (``IoU > t``) everywhere.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache, cached_property
+from itertools import permutations
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 #: 0.95, 0.90, ..., 0.50: from the strictest, as ComputeAP sums them.
 AP_THRESHOLDS: tuple[float, ...] = tuple(round(0.95 - 0.05 * i, 2) for i in range(10))
 #: Above this many distinct labels in a batch, labels are compacted per shape instead.
 _GLOBAL_LABEL_LIMIT = 64
+#: Labels below this are used as slots directly (no compaction pass over the points).
+_DIRECT_LABEL_LIMIT = 16
+#: Up to this many movable parts on the larger side, the optimal matching is found by trying
+#: every permutation (720 for 6), for all shapes of the same part counts at once; above it,
+#: shape by shape with ``scipy.optimize.linear_sum_assignment``.
+PERMUTATION_LIMIT = 6
+#: Shapes scored together in one permutation search (bounds its memory).
+_PERMUTATION_BATCH = 256
 
 
 @dataclass
@@ -29,38 +38,40 @@ class Confusion:
     """Point counts per (predicted label, true label) of every shape.
 
     ``counts[s, i, j]``: points of shape ``s`` with predicted label ``pred_ids[s, i]`` and true
-    label ``gt_ids[s, j]``; ids are -1 (and counts 0) in padding slots. ``pred_index`` and
-    ``gt_index`` (S, N) give each point's slot.
+    label ``gt_ids[s, j]``; ids are -1 (and counts 0) in padding slots, and a slot may hold an
+    id without points (count 0: it is neither present nor movable). ``pred_index`` and
+    ``gt_index`` (S, N) give each point's slot, where the caller kept them. The sizes and masks
+    below are computed once from ``counts`` (which must not change afterwards).
     """
 
     counts: np.ndarray
     pred_ids: np.ndarray
     gt_ids: np.ndarray
-    pred_index: np.ndarray
-    gt_index: np.ndarray
+    pred_index: np.ndarray | None = None
+    gt_index: np.ndarray | None = None
 
-    @property
+    @cached_property
     def pred_sizes(self) -> np.ndarray:
         return self.counts.sum(axis=2)
 
-    @property
+    @cached_property
     def gt_sizes(self) -> np.ndarray:
         return self.counts.sum(axis=1)
 
-    @property
+    @cached_property
     def pred_present(self) -> np.ndarray:
         return self.pred_sizes > 0
 
-    @property
+    @cached_property
     def gt_present(self) -> np.ndarray:
         return self.gt_sizes > 0
 
-    @property
+    @cached_property
     def pred_movable(self) -> np.ndarray:
         """Predicted labels that have points and are not the static label 0."""
         return self.pred_present & (self.pred_ids > 0)
 
-    @property
+    @cached_property
     def gt_movable(self) -> np.ndarray:
         return self.gt_present & (self.gt_ids > 0)
 
@@ -95,6 +106,21 @@ def compact_labels(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rank[inv].reshape(lab.shape), ids
 
 
+def label_slots(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Like :func:`compact_labels`, but labels below ``_DIRECT_LABEL_LIMIT`` are their own
+    slots (ids ``0..max``, absent ones without points), which costs no pass over the points
+    beyond the range check. Slots keep the ids ascending either way, so every metric is the same.
+    """
+    lab = np.asarray(labels)
+    if lab.size and np.issubdtype(lab.dtype, np.integer):
+        lo, hi = int(lab.min()), int(lab.max())
+        if lo < 0:
+            raise ValueError(f"expected labels >= 0, got {lo}")
+        if hi < _DIRECT_LABEL_LIMIT:
+            return lab, np.broadcast_to(np.arange(hi + 1, dtype=np.int64), (lab.shape[0], hi + 1))
+    return compact_labels(lab)
+
+
 def confusion(pred_labels: np.ndarray, gt_labels: np.ndarray) -> Confusion:
     """Count points per (predicted, true) label pair of each shape (vectorised ``bincount``)."""
     pi, pids = compact_labels(pred_labels)
@@ -123,27 +149,88 @@ def per_shape_ap(c: Confusion, iou: np.ndarray, thresholds=AP_THRESHOLDS) -> np.
     """
     pp, gp = c.pred_present, c.gt_present
     n_gt = gp.sum(axis=1)
+    ts = np.array(sorted(thresholds, reverse=True))
+    ex = iou[..., None] > ts  # (S, Lp, Lg, T): all thresholds at once
+    tp = (ex.any(axis=1) & gp[:, :, None]).sum(axis=1)
+    fp = (pp[:, :, None] & ~ex.any(axis=2)).sum(axis=1)
+    prec = np.where(tp + fp == 0, 1.0, tp / np.maximum(tp + fp, 1))
+    rec = tp / np.maximum(n_gt, 1)[:, None]
     ap = np.zeros(len(n_gt))
     prev = np.zeros(len(n_gt))
-    for t in sorted(thresholds, reverse=True):
-        ex = iou > t
-        tp = (ex.any(axis=1) & gp).sum(axis=1)
-        fp = (pp & ~ex.any(axis=2)).sum(axis=1)
-        prec = np.where(tp + fp == 0, 1.0, tp / np.maximum(tp + fp, 1))
-        rec = tp / np.maximum(n_gt, 1)
-        ap += (rec - prev) * prec
-        prev = rec
+    for k in range(len(ts)):
+        ap += (rec[:, k] - prev) * prec[:, k]
+        prev = rec[:, k]
     ap[~c.pred_movable.any(axis=1)] = 0.0
     return ap
 
 
+@cache
+def _permutations(n: int) -> np.ndarray:
+    """Every permutation of ``range(n)``, (n!, n), in lexicographic order."""
+    return np.array(list(permutations(range(n))), np.int64).reshape(-1, n)
+
+
+def best_assignment_sums(weights: np.ndarray) -> np.ndarray:
+    """Largest sum of a one-to-one assignment of rows to columns for each matrix (G, R, C).
+
+    ``min(R, C)`` pairs per matrix; weights must be >= 0. Every permutation of the larger side
+    is tried (the matrix padded square with zeros), for all G matrices at once; each sum is
+    taken over rows in ascending order, as ``weights[r, k].sum()`` of an assignment ``(r, k)``
+    of ``scipy.optimize.linear_sum_assignment``, so the two totals agree to the bit when one
+    assignment is optimal (and to rounding when several tie).
+    """
+    G, R, C = weights.shape
+    n = max(R, C)
+    square = np.zeros((G, n, n))
+    square[:, :R, :C] = weights
+    perms = _permutations(n)
+    total = np.empty(G)
+    for g0 in range(0, G, _PERMUTATION_BATCH):
+        block = square[g0 : g0 + _PERMUTATION_BATCH]
+        sums = block[:, 0, perms[:, 0]]
+        for r in range(1, R):
+            sums = sums + block[:, r, perms[:, r]]
+        total[g0 : g0 + _PERMUTATION_BATCH] = sums.max(axis=1)
+    return total
+
+
+def _movable_slots(mask: np.ndarray, count: int) -> np.ndarray:
+    """Slot indices (G, count) of the ``count`` True slots of each row, ascending."""
+    return np.argsort(~mask, axis=1, kind="stable")[:, :count]
+
+
+def _assignment_totals(m: np.ndarray, pm: np.ndarray, gm: np.ndarray, n_p: np.ndarray,
+                       n_g: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Optimal summed IoU of the shapes ``rows`` (two or more parts on each side)."""
+    total = np.zeros(len(rows))
+    pairs = np.stack([n_p[rows], n_g[rows]], axis=1)
+    for a, b in np.unique(pairs, axis=0):
+        sel = np.flatnonzero((pairs[:, 0] == a) & (pairs[:, 1] == b))
+        r = rows[sel]
+        if max(a, b) <= PERMUTATION_LIMIT:
+            pi = _movable_slots(pm[r], a)
+            gi = _movable_slots(gm[r], b)
+            sub = m[r[:, None, None], pi[:, :, None], gi[:, None, :]]
+            total[sel] = best_assignment_sums(sub)
+            continue
+        from scipy.optimize import linear_sum_assignment
+
+        for j, s in zip(sel, r, strict=True):
+            sub = m[s][pm[s]][:, gm[s]]
+            ri, ki = linear_sum_assignment(sub, maximize=True)
+            total[j] = sub[ri, ki].sum()
+    return total
+
+
 def matched_mean_iou(c: Confusion, iou: np.ndarray) -> np.ndarray:
-    """Mean IoU over true movable parts after Hungarian matching to predicted movable parts.
+    """Mean IoU over true movable parts after optimal matching to predicted movable parts.
 
     Each true movable part takes the IoU of the predicted part assigned to it (0 when none is);
-    the assignment maximises the summed IoU (``scipy.optimize.linear_sum_assignment``). A shape
-    without a true movable part (a data file the checks accept has none) scores 1 when nothing
-    is predicted movable either and 0 otherwise, so no mean ever meets a NaN.
+    the one-to-one assignment maximises the summed IoU: by trying every permutation for up to
+    ``PERMUTATION_LIMIT`` parts a side (all shapes with the same part counts at once), by
+    ``scipy.optimize.linear_sum_assignment`` above. A shape without a true movable part (a data
+    file the checks accept has none) scores 1 when nothing is predicted movable either and 0
+    otherwise, so no mean ever meets a NaN.
     """
     pm, gm = c.pred_movable, c.gt_movable
     m = np.where(pm[:, :, None] & gm[:, None, :], iou, 0.0)
@@ -153,10 +240,9 @@ def matched_mean_iou(c: Confusion, iou: np.ndarray) -> np.ndarray:
     if simple.any():
         # One predicted or one true part: the best single pair is the optimal assignment.
         total[simple] = m[simple].max(axis=(1, 2), initial=0.0)
-    for s in np.flatnonzero(~simple):
-        sub = m[s][pm[s]][:, gm[s]]
-        r, k = linear_sum_assignment(sub, maximize=True)
-        total[s] = sub[r, k].sum()
+    hard = np.flatnonzero(~simple)
+    if len(hard):
+        total[hard] = _assignment_totals(m, pm, gm, n_p, n_g, hard)
     empty = np.where(n_p > 0, 0.0, 1.0)
     return np.divide(total, n_g, out=empty, where=n_g > 0)
 
@@ -203,16 +289,22 @@ def greedy_matches(
     order = np.argsort(key, axis=1, kind="stable")  # slots hold ids ascending: ties by id
     rows = np.arange(S)
     tp = np.zeros((S, Lp, len(thresholds)), bool)
-    for ti, t in enumerate(thresholds):
-        taken = np.zeros(gm.shape, bool)
-        for r in range(Lp):
-            j = order[:, r]
-            row = iou[rows, j, :]
-            cand = np.where(gm & ~taken & (row > t), row, -1.0)
-            best = cand.argmax(axis=1)
-            ok = (cand[rows, best] > t) & pm[rows, j]
-            tp[rows[ok], j[ok], ti] = True
-            taken[rows[ok], best[ok]] = True
+    # Ranks past the last movable slot of every shape match nothing: skip them.
+    movable_at = np.take_along_axis(pm, order, axis=1)
+    ranks = int(np.where(movable_at, np.arange(1, Lp + 1), 0).max(initial=0))
+    ts = np.asarray(thresholds, np.float64)
+    taken = np.zeros((*gm.shape, len(ts)), bool)  # (S, Lg, T): thresholds match independently
+    for r in range(ranks):
+        j = order[:, r]
+        row = iou[rows, j, :][:, :, None]
+        cand = np.where(gm[:, :, None] & ~taken & (row > ts), row, -1.0)
+        best = cand.argmax(axis=1)
+        ok = (np.take_along_axis(cand, best[:, None, :], axis=1)[:, 0, :] > ts) & pm[rows, j][
+            :, None
+        ]
+        tp[rows, j, :] = ok
+        s_ok, t_ok = np.nonzero(ok)
+        taken[s_ok, best[s_ok, t_ok], t_ok] = True
     return tp
 
 

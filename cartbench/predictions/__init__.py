@@ -17,11 +17,17 @@ from cartbench.predictions.validate import (
     validate,
     validate_against,
 )
-from cartbench.predictions.writer import CommandPrediction, PredictionWriter
+from cartbench.predictions.writer import (
+    CheckedSample,
+    CommandPrediction,
+    PredictionWriter,
+    check_sample,
+)
 
 __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
+    "CheckedSample",
     "CommandPrediction",
     "DataInputs",
     "PredictionFile",
@@ -30,6 +36,7 @@ __all__ = [
     "SamplePrediction",
     "ValidationMessage",
     "ValidationReport",
+    "check_sample",
     "open_predictions",
     "validate",
     "validate_against",

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from cartbench.errors import DataFormatError
-from cartbench.h5io import attr_bool, attr_int, attr_text, open_readable, read_column
+from cartbench.h5io import TableFileReader, attr_bool, attr_int, attr_text
 from cartbench.predictions.schema import (
     FORMAT_NAME,
     FORMAT_VERSION,
@@ -54,87 +54,64 @@ class SamplePrediction:
     manipulated_points: np.ndarray | None
 
 
-class PredictionFile:
+def _parse_settings(path: Path, settings: str) -> dict:
+    """The ``settings`` attribute: a JSON object of at most MAX_SETTINGS_BYTES."""
+    if len(settings) > MAX_SETTINGS_BYTES:
+        raise DataFormatError(
+            f"{path}: attribute settings: expected at most {MAX_SETTINGS_BYTES} "
+            f"bytes of JSON, got {len(settings)}"
+        )
+    try:
+        settings_obj = json.loads(settings)
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise DataFormatError(
+            f"{path}: attribute settings: expected a JSON object, got invalid or "
+            f"too deeply nested JSON ({exc})"
+        ) from exc
+    if not isinstance(settings_obj, dict):
+        raise DataFormatError(
+            f"{path}: attribute settings: expected a JSON object, got "
+            f"{type(settings_obj).__name__}"
+        )
+    return settings_obj
+
+
+class PredictionFile(TableFileReader):
     """An open prediction file; a context manager."""
 
-    def __init__(self, path: str | os.PathLike) -> None:
-        self.path = Path(path)
-        self._h5 = open_readable(self.path, "prediction file")
-        try:
-            fmt = self._text("format", "")
-            if fmt != FORMAT_NAME:
-                raise DataFormatError(
-                    f"{self.path}: expected a {FORMAT_NAME} file, got format {fmt!r}"
-                )
-            version = self._int("format_version")
-            if version != FORMAT_VERSION:
-                raise DataFormatError(
-                    f"{self.path}: expected format version {FORMAT_VERSION}, got {version}"
-                )
-            if not self._attr("complete", attr_bool, False):
-                raise DataFormatError(f"{self.path}: the file is incomplete (half-written)")
-            settings = self._text("settings")
-            if len(settings) > MAX_SETTINGS_BYTES:
-                raise DataFormatError(
-                    f"{self.path}: attribute settings: expected at most {MAX_SETTINGS_BYTES} "
-                    f"bytes of JSON, got {len(settings)}"
-                )
-            try:
-                settings_obj = json.loads(settings)
-            except (json.JSONDecodeError, RecursionError) as exc:
-                raise DataFormatError(
-                    f"{self.path}: attribute settings: expected a JSON object, got invalid or "
-                    f"too deeply nested JSON ({exc})"
-                ) from exc
-            if not isinstance(settings_obj, dict):
-                raise DataFormatError(
-                    f"{self.path}: attribute settings: expected a JSON object, got "
-                    f"{type(settings_obj).__name__}"
-                )
-            self.info = PredictionInfo(
-                path=self.path,
-                format_version=version,
-                method=self._text("method"),
-                settings=settings_obj,
-                data_fingerprint=self._text("data_fingerprint"),
-                data_split=self._text("data_split", ""),
-                data_track=self._text("data_track", UNRECORDED_TRACK),
-                num_points=self._int("num_points"),
-                num_samples=self._int("num_samples"),
-                cartbench_version=self._text("cartbench_version", ""),
-            )
-        except (KeyError, OSError) as exc:
-            self._h5.close()
-            raise DataFormatError(f"{self.path}: damaged prediction file: {exc}") from exc
-        except DataFormatError:
-            self._h5.close()
-            raise
-        self._cache: dict[str, np.ndarray] = {}
+    what = "prediction file"
 
-    def _attr(self, name: str, parse, default):
-        a = self._h5.attrs
-        if name not in a:
-            if default is not None:
-                return default
-            raise DataFormatError(f"{self.path}: attribute {name}: expected it, got none")
-        try:
-            return parse(a[name])
-        except (OSError, TypeError, ValueError) as exc:
-            raise DataFormatError(f"{self.path}: attribute {name}: {exc}") from exc
+    def _read_header(self) -> None:
+        fmt = self._text("format", "")
+        if fmt != FORMAT_NAME:
+            raise DataFormatError(
+                f"{self.path}: expected a {FORMAT_NAME} file, got format {fmt!r}"
+            )
+        version = self._int("format_version")
+        if version != FORMAT_VERSION:
+            raise DataFormatError(
+                f"{self.path}: expected format version {FORMAT_VERSION}, got {version}"
+            )
+        if not self._attr("complete", attr_bool, False):
+            raise DataFormatError(f"{self.path}: the file is incomplete (half-written)")
+        self.info = PredictionInfo(
+            path=self.path,
+            format_version=version,
+            method=self._text("method"),
+            settings=_parse_settings(self.path, self._text("settings")),
+            data_fingerprint=self._text("data_fingerprint"),
+            data_split=self._text("data_split", ""),
+            data_track=self._text("data_track", UNRECORDED_TRACK),
+            num_points=self._int("num_points"),
+            num_samples=self._int("num_samples"),
+            cartbench_version=self._text("cartbench_version", ""),
+        )
 
     def _text(self, name: str, default: str | None = None) -> str:
         return self._attr(name, attr_text, default)
 
     def _int(self, name: str) -> int:
-        return self._attr(name, attr_int, None)
-
-    def _column(self, key: str) -> np.ndarray:
-        if key not in self._cache:
-            try:
-                self._cache[key] = read_column(self._h5, key)
-            except (KeyError, OSError, ValueError) as exc:
-                raise DataFormatError(f"{self.path}: cannot read {key}: {exc}") from exc
-        return self._cache[key]
+        return self._attr(name, attr_int)
 
     @property
     def sample_ids(self) -> list[str]:
@@ -161,10 +138,8 @@ class PredictionFile:
         if len(rows) == 0:
             return np.zeros((0, *ds.shape[1:]), ds.dtype)
         uniq, inv = np.unique(rows, return_inverse=True)
-        try:
-            block = ds[uniq[0] : uniq[-1] + 1] if uniq[-1] - uniq[0] < 2 * len(uniq) else ds[uniq]
-        except OSError as exc:
-            raise DataFormatError(f"{self.path}: cannot read {key} (corrupted?): {exc}") from exc
+        contiguous = uniq[-1] - uniq[0] < 2 * len(uniq)
+        block = self._read(key, np.s_[uniq[0] : uniq[-1] + 1] if contiguous else uniq)
         if block.shape[0] != len(uniq):
             block = block[uniq - uniq[0]]
         return block[inv]
@@ -208,15 +183,6 @@ class PredictionFile:
         mrow = np.flatnonzero(man == r)
         cloud = self.manipulated_points(mrow[:1])[0] if len(mrow) else None
         return SamplePrediction(sample_id, self.point_part(np.array([r]))[0], commands, conf, cloud)
-
-    def close(self) -> None:
-        self._h5.close()
-
-    def __enter__(self) -> PredictionFile:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def open_predictions(path: str | os.PathLike) -> PredictionFile:

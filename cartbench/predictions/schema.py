@@ -7,14 +7,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import h5py
 import numpy as np
 
 from cartbench.codes import JOINT_TYPE_CODES, JOINT_TYPE_NAMES  # noqa: F401  (re-exported)
+from cartbench.h5io import STR
 
 FORMAT_NAME = "cartbench-predictions"
 FORMAT_VERSION = 1
-STR = h5py.string_dtype("utf-8")
 #: Largest ``settings`` JSON the reader and validator accept, in bytes.
 MAX_SETTINGS_BYTES = 1 << 20
 
@@ -69,6 +68,3 @@ ROOT_ATTRS: dict[str, type] = {
     "complete": bool,
 }
 
-
-def concrete_shape(f: Field, num_points: int) -> tuple[int, ...]:
-    return tuple(num_points if d == "N" else d for d in f.shape)

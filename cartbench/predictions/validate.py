@@ -25,7 +25,16 @@ import numpy as np
 
 from cartbench.codes import MIN_AXIS_NORM
 from cartbench.errors import CartbenchError
-from cartbench.h5io import attr_text
+from cartbench.h5io import (
+    LayoutError,
+    TableRows,
+    attr_text,
+    check_shape,
+    concrete_shape,
+    read_dataset,
+    stored_dataset,
+    stored_group,
+)
 from cartbench.metrics.axis import unit_vectors
 from cartbench.metrics.penalties import MAX_PREDICTION_MAGNITUDE
 from cartbench.predictions.schema import (
@@ -34,7 +43,7 @@ from cartbench.predictions.schema import (
     GROUPS,
     MAX_SETTINGS_BYTES,
     ROOT_ATTRS,
-    concrete_shape,
+    Field,
 )
 from cartbench.tracks import TRACKS, UNRECORDED_TRACK
 
@@ -154,8 +163,17 @@ def _read_failure(exc: Exception) -> str:
     return text if text.startswith("expected") else f"expected a readable attribute, got {text}"
 
 
-def _check_attrs(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> bool:
-    """Root attributes; False when the file cannot be read further."""
+def _typed(v: object, typ: type) -> bool:
+    """Whether the attribute value ``v`` is of the python type ``typ`` (bool is no int)."""
+    if typ is bool:
+        return isinstance(v, (bool, np.bool_))
+    if typ is int:
+        return isinstance(v, int) and not isinstance(v, bool)
+    return isinstance(v, typ)
+
+
+def _root_attrs(h5: h5py.File, rep: ValidationReport) -> dict[str, object]:
+    """The root attributes of :data:`ROOT_ATTRS` that are present, readable and of their type."""
     attrs = {}
     for name, typ in ROOT_ATTRS.items():
         if name not in h5.attrs:
@@ -166,17 +184,15 @@ def _check_attrs(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> bool
         except (OSError, TypeError, ValueError) as exc:
             rep.add("error", name, _read_failure(exc))
             continue
-        ok = (
-            isinstance(v, (bool, np.bool_))
-            if typ is bool
-            else (
-                isinstance(v, int) and not isinstance(v, bool) if typ is int else isinstance(v, typ)
-            )
-        )
-        if not ok:
+        if not _typed(v, typ):
             rep.add("error", name, f"expected {typ.__name__}, got {type(v).__name__}")
             continue
         attrs[name] = v
+    return attrs
+
+
+def _check_format(attrs: dict, rep: ValidationReport) -> bool:
+    """Format name, version and complete flag; False when the file cannot be read further."""
     if attrs.get("format") not in (None, FORMAT_NAME):
         rep.add("error", "format", f"expected {FORMAT_NAME!r}, got {attrs['format']!r}")
         return False
@@ -192,24 +208,36 @@ def _check_attrs(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> bool
             "expected True (a finished file), got False: the file is half-written",
         )
         return False
+    return True
+
+
+def _check_settings(s: str, rep: ValidationReport) -> None:
+    """The ``settings`` attribute: a JSON object of at most MAX_SETTINGS_BYTES."""
+    if len(s.encode("utf-8", errors="replace")) > MAX_SETTINGS_BYTES:
+        rep.add(
+            "error",
+            "settings",
+            f"expected at most {MAX_SETTINGS_BYTES} bytes of JSON, got {len(s)}",
+        )
+        return
+    try:
+        if not isinstance(json.loads(s), dict):
+            rep.add("error", "settings", "expected a JSON object, got another JSON value")
+    except json.JSONDecodeError as exc:
+        rep.add("error", "settings", f"expected JSON, got invalid JSON ({exc.msg})")
+    except RecursionError:
+        rep.add("error", "settings", "expected JSON, got JSON nested too deep to read")
+
+
+def _check_attrs(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> bool:
+    """Root attributes; False when the file cannot be read further."""
+    attrs = _root_attrs(h5, rep)
+    if not _check_format(attrs, rep):
+        return False
     if "method" in attrs and not attrs["method"].strip():
         rep.add("error", "method", "expected a non-empty method name, got ''")
     if "settings" in attrs:
-        s = attrs["settings"]
-        if len(s.encode("utf-8", errors="replace")) > MAX_SETTINGS_BYTES:
-            rep.add(
-                "error",
-                "settings",
-                f"expected at most {MAX_SETTINGS_BYTES} bytes of JSON, got {len(s)}",
-            )
-        else:
-            try:
-                if not isinstance(json.loads(s), dict):
-                    rep.add("error", "settings", "expected a JSON object, got another JSON value")
-            except json.JSONDecodeError as exc:
-                rep.add("error", "settings", f"expected JSON, got invalid JSON ({exc.msg})")
-            except RecursionError:
-                rep.add("error", "settings", "expected JSON, got JSON nested too deep to read")
+        _check_settings(attrs["settings"], rep)
     _check_track(h5, rep, data)
     if "data_fingerprint" in attrs and attrs["data_fingerprint"] != data.fingerprint:
         rep.add(
@@ -245,103 +273,85 @@ def _check_track(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> None
                 f"against the {data.track!r} track's labels")
 
 
-def _datasets(
-    h5: h5py.File, rep: ValidationReport, data: DataInputs
-) -> dict[str, h5py.Dataset] | None:
-    """Every dataset checked from its metadata only: link kind, dtype, shape, declared rows."""
+def _row_caps(data: DataInputs) -> dict[str, int]:
+    """The most rows each group may declare for this data file (refused before reading)."""
     caps = {
         "samples": max(2 * len(data.sample_ids), len(data.sample_ids) + 1024),
         "commands": max(2 * int(data.command_count.sum()), int(data.command_count.sum()) + 1024),
     }
     caps["parts"] = 64 * caps["samples"]
     caps["manipulated"] = caps["samples"]
+    return caps
+
+
+def _dtype_problem(key: str, f: Field, dt: np.dtype) -> str | None:
+    """Why a dataset of dtype ``dt`` cannot hold ``f`` (kinds of ``f``, int16 labels, at most
+    8-byte numbers)."""
+    is_str = h5py.check_string_dtype(dt) is not None
+    kind_ok = is_str if f.kinds == "S" else (not is_str and dt.kind in f.kinds)
+    if not kind_ok:
+        want = "strings" if f.kinds == "S" else {"i": "int16", "iu": "integers",
+                                                  "f": "floats"}[f.kinds]
+        return f"expected {want}, got dtype {dt}"
+    if key == "samples/point_part" and dt != np.int16:
+        return f"expected int16, got {dt}"
+    if dt.kind in "iuf" and dt.itemsize > 8:
+        return f"expected at most 8-byte numbers, got {dt}"
+    return None
+
+
+def _checked_dataset(group: h5py.Group, key: str, f: Field, num_points: int, cap: int,
+                     rows: TableRows) -> h5py.Dataset:
+    """One dataset from its metadata: link and storage, dtype, shape, declared rows
+    (:class:`LayoutError` at the first problem)."""
+    obj = stored_dataset(group, f.name)
+    if obj is None:
+        raise LayoutError("expected the dataset, got none")
+    problem = _dtype_problem(key, f, obj.dtype)
+    if problem:
+        raise LayoutError(problem)
+    check_shape(obj, concrete_shape(f.shape, num_points))
+    if obj.shape[0] > cap:
+        raise LayoutError(
+            f"expected at most {cap} rows for this data file, got {obj.shape[0]} "
+            "(refused before reading)"
+        )
+    rows.check(obj)
+    return obj
+
+
+def _group(h5: h5py.File, rep: ValidationReport, name: str) -> h5py.Group | None:
+    """The group ``name`` stored in this file, or None with the error reported."""
+    try:
+        group = stored_group(h5, name)
+    except LayoutError as exc:
+        rep.add("error", f"{name}/", str(exc))
+        return None
+    if group is None:
+        rep.add("error", f"{name}/", "expected the group, got none")
+    return group
+
+
+def _datasets(
+    h5: h5py.File, rep: ValidationReport, data: DataInputs
+) -> dict[str, h5py.Dataset] | None:
+    """Every dataset checked from its metadata only: link kind, dtype, shape, declared rows."""
+    caps = _row_caps(data)
     out: dict[str, h5py.Dataset] = {}
     fatal = False
-    for group, fields in GROUPS.items():
-        link = h5.get(group, getlink=True)
-        if link is None:
-            rep.add("error", f"{group}/", "expected the group, got none")
+    for name, fields in GROUPS.items():
+        group = _group(h5, rep, name)
+        if group is None:
             fatal = True
             continue
-        if not isinstance(link, h5py.HardLink) or not isinstance(h5.get(group), h5py.Group):
-            rep.add(
-                "error", f"{group}/", f"expected a group in this file, got {type(link).__name__}"
-            )
-            fatal = True
-            continue
-        rows = None
+        rows = TableRows(name)
         for f in fields:
-            key = f"{group}/{f.name}"
-            link = h5[group].get(f.name, getlink=True)
-            if link is None:
-                rep.add("error", key, "expected the dataset, got none")
+            key = f"{name}/{f.name}"
+            try:
+                out[key] = _checked_dataset(group, key, f, data.num_points, caps[name], rows)
+            except LayoutError as exc:
+                rep.add("error", key, str(exc))
                 fatal = True
-                continue
-            obj = h5[group].get(f.name) if isinstance(link, h5py.HardLink) else None
-            if not isinstance(obj, h5py.Dataset):
-                rep.add(
-                    "error",
-                    key,
-                    f"expected a dataset stored in this file, got {type(link).__name__}",
-                )
-                fatal = True
-                continue
-            if obj.is_virtual or obj.external:
-                rep.add(
-                    "error", key, "expected data stored in this file, got external/virtual storage"
-                )
-                fatal = True
-                continue
-            dt = obj.dtype
-            is_str = h5py.check_string_dtype(dt) is not None
-            kind_ok = is_str if f.kinds == "S" else (not is_str and dt.kind in f.kinds)
-            if not kind_ok:
-                want = (
-                    "strings"
-                    if f.kinds == "S"
-                    else {"i": "int16", "iu": "integers", "f": "floats"}[f.kinds]
-                )
-                rep.add("error", key, f"expected {want}, got dtype {dt}")
-                fatal = True
-                continue
-            if key == "samples/point_part" and dt != np.int16:
-                rep.add("error", key, f"expected int16, got {dt}")
-                fatal = True
-                continue
-            if dt.kind in "iuf" and dt.itemsize > 8:
-                rep.add("error", key, f"expected at most 8-byte numbers, got {dt}")
-                fatal = True
-                continue
-            want_shape = concrete_shape(f, data.num_points)
-            if obj.ndim != 1 + len(want_shape) or tuple(obj.shape[1:]) != want_shape:
-                rep.add(
-                    "error",
-                    key,
-                    f"expected shape (rows, {', '.join(map(str, want_shape))}) "
-                    f"got {obj.shape}".replace("(rows, )", "(rows,)"),
-                )
-                fatal = True
-                continue
-            if obj.shape[0] > caps[group]:
-                rep.add(
-                    "error",
-                    key,
-                    f"expected at most {caps[group]} rows for this data file, "
-                    f"got {obj.shape[0]} (refused before reading)",
-                )
-                fatal = True
-                continue
-            if rows is None:
-                rows = obj.shape[0]
-            elif obj.shape[0] != rows:
-                rep.add(
-                    "error",
-                    key,
-                    f"expected {rows} rows like the rest of {group}/, got {obj.shape[0]}",
-                )
-                fatal = True
-                continue
-            out[key] = obj
     return None if fatal else out
 
 
@@ -353,9 +363,7 @@ def _usable(v: np.ndarray) -> np.ndarray:
 
 def _read(ds: h5py.Dataset, rep: ValidationReport, sel=()):
     try:
-        if h5py.check_string_dtype(ds.dtype) is not None:
-            return np.array(ds.asstr(encoding="utf-8")[sel], dtype=object)
-        return ds[sel]
+        return read_dataset(ds, sel)
     except (OSError, ValueError, TypeError, UnicodeDecodeError) as exc:
         rep.add(
             "error",
@@ -407,10 +415,22 @@ def _validate_open(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> No
     ds = _datasets(h5, rep, data)
     if ds is None:
         return
-    N = data.num_points
-    ids = _read(ds["samples/sample_id"], rep)
+    ids = _sample_ids(h5, ds, rep)
     if ids is None:
         return
+    data_index = _check_coverage(ids, rep, data)
+    if not _check_point_part(ds["samples/point_part"], rep, ids):
+        return
+    _validate_commands(ds, rep, data, ids, data_index)
+    _validate_parts(ds, rep, ids)
+    _validate_manipulated(ds, rep, ids, data.num_points)
+
+
+def _sample_ids(h5: h5py.File, ds, rep: ValidationReport) -> list[str] | None:
+    """``samples/sample_id`` against ``num_samples``; None when unreadable or too long."""
+    ids = _read(ds["samples/sample_id"], rep)
+    if ids is None:
+        return None
     S = len(ids)
     rep.num_samples = S
     declared = _attr(h5.attrs["num_samples"])
@@ -424,8 +444,12 @@ def _validate_open(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> No
             f"expected ids of at most {MAX_ID_CHARS} characters, "
             f"got {len(long_ids)} longer ones (row {long_ids[0]} first)",
         )
-        return
-    ids = [str(s) for s in ids]
+        return None
+    return [str(s) for s in ids]
+
+
+def _check_coverage(ids: list[str], rep: ValidationReport, data: DataInputs) -> dict[str, int]:
+    """Duplicate, extra (errors) and missing (warnings) ids; the data's row of each data id."""
     seen: dict[str, int] = {}
     dups = []
     for i, s in enumerate(ids):
@@ -452,23 +476,40 @@ def _validate_open(h5: h5py.File, rep: ValidationReport, data: DataInputs) -> No
         ],
         "missing ids",
     )
+    return data_index
 
-    # Per-point labels, in blocks: non-negative (int16 bounds the top).
+
+def _check_point_part(point_part: h5py.Dataset, rep: ValidationReport, ids: list[str]) -> bool:
+    """Per-point labels, in blocks: non-negative (int16 bounds the top); False when unreadable."""
     negative = []
-    for a in range(0, S, BLOCK_ROWS):
-        block = _read(ds["samples/point_part"], rep, np.s_[a : a + BLOCK_ROWS])
+    for a in range(0, len(ids), BLOCK_ROWS):
+        block = _read(point_part, rep, np.s_[a : a + BLOCK_ROWS])
         if block is None:
-            return
+            return False
         mins = block.min(axis=1) if block.size else np.zeros(len(block), np.int16)
         for r in np.flatnonzero(mins < 0):
             negative.append(
                 (ids[a + r], f"expected part ids >= 0 (0 = static), got {int(mins[r])}")
             )
     rep.add_many("error", "samples/point_part", negative, "samples with negative part ids")
+    return True
 
-    _validate_commands(ds, rep, data, ids, data_index)
-    _validate_parts(ds, rep, ids)
-    _validate_manipulated(ds, rep, ids, N)
+
+def _bad_sample_rows(rep: ValidationReport, fld: str, srow: np.ndarray, S: int,
+                     what: str) -> np.ndarray:
+    """Rows of ``srow`` outside ``0..S-1``, reported as errors of ``fld`` ("at {what} r");
+    the boolean mask of them."""
+    bad = (srow < 0) | (srow >= S)
+    rep.add_many(
+        "error",
+        fld,
+        [
+            (None, f"expected a row in 0..{S - 1}, got {srow[r]} at {what} {r}")
+            for r in np.flatnonzero(bad)
+        ],
+        "bad rows",
+    )
+    return bad
 
 
 def _validate_commands(
@@ -483,15 +524,7 @@ def _validate_commands(
     rep.num_commands = C
     srow = cols["sample_row"].astype(np.int64)
     kidx = cols["command_index"].astype(np.int64)
-    bad = np.flatnonzero((srow < 0) | (srow >= S))
-    rep.add_many(
-        "error",
-        "commands/sample_row",
-        [(None, f"expected a row in 0..{S - 1}, got {srow[r]} at command row {r}") for r in bad],
-        "bad rows",
-    )
-    good = np.ones(C, bool)
-    good[bad] = False
+    good = ~_bad_sample_rows(rep, "commands/sample_row", srow, S, "command row")
     expected = np.array(
         [data.command_count[data_index[s]] if s in data_index else -1 for s in ids], np.int64
     )
@@ -608,17 +641,7 @@ def _validate_parts(ds, rep: ValidationReport, ids: list[str]) -> None:
         return
     S = len(ids)
     srow, pid, conf = srow.astype(np.int64), pid.astype(np.int64), conf.astype(np.float64)
-    bad = (srow < 0) | (srow >= S)
-    rep.add_many(
-        "error",
-        "parts/sample_row",
-        [
-            (None, f"expected a row in 0..{S - 1}, got {srow[r]} at part row {r}")
-            for r in np.flatnonzero(bad)
-        ],
-        "bad rows",
-    )
-    ok = ~bad
+    ok = ~_bad_sample_rows(rep, "parts/sample_row", srow, S, "part row")
     rep.add_many(
         "error",
         "parts/part_id",
@@ -661,16 +684,7 @@ def _validate_manipulated(ds, rep: ValidationReport, ids: list[str], N: int) -> 
         return
     S = len(ids)
     srow = srow.astype(np.int64)
-    bad = (srow < 0) | (srow >= S)
-    rep.add_many(
-        "error",
-        "manipulated/sample_row",
-        [
-            (None, f"expected a row in 0..{S - 1}, got {srow[r]} at row {r}")
-            for r in np.flatnonzero(bad)
-        ],
-        "bad rows",
-    )
+    bad = _bad_sample_rows(rep, "manipulated/sample_row", srow, S, "row")
     _, first, cnt = np.unique(srow[~bad], return_index=True, return_counts=True)
     rep.add_many(
         "error",

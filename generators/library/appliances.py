@@ -14,8 +14,45 @@ from generators.library.parts import door, hinge_sides, shell
 from generators.library.primitives import Piece, box, cylinder
 
 
+def _knob(node: str, cx: float, cy: float, zf: float, r: float) -> list[Piece]:
+    """A control knob on a face at ``z = zf``: a capped cylinder and a grip fin across it."""
+    return [
+        cylinder("knob", node, (cx, cy, zf + 0.01), "z", r, 0.02),
+        box("knob", node, (cx - 0.25 * r, cy - 0.9 * r, zf + 0.02), (cx + 0.25 * r, cy + 0.9 * r,
+                                                                    zf + 0.032)),
+    ]
+
+
+def _oven_controls(rng, x0, w, ymid, zf, panel_h) -> tuple[list[Piece], int, int]:
+    """0-6 knobs over the left 65 % of the control panel, 0-5 push buttons right of them."""
+    pieces: list[Piece] = []
+    n_knobs, n_buttons = int(rng.integers(0, 7)), int(rng.integers(0, 6))
+    knob_r = min(draw(rng, 0.012, 0.022), 0.4 * panel_h)
+    for k in range(n_knobs):
+        pieces += _knob(f"knob{k}", x0 + (k + 1) * 0.65 * w / (n_knobs + 1), ymid, zf, knob_r)
+    bw = min(0.02, 0.25 * w / max(n_buttons, 1))
+    for k in range(n_buttons):
+        bx = x0 + 0.7 * w + (k + 0.5) * 0.25 * w / n_buttons
+        pieces.append(box("button", f"button{k}", (bx - 0.4 * bw, ymid - 0.3 * bw, zf),
+                          (bx + 0.4 * bw, ymid + 0.3 * bw, zf + 0.006)))
+    return pieces, n_knobs, n_buttons
+
+
+def _tray(prefix: str, x0, x1, y, z0, z1, rim: float) -> list[Piece]:
+    """A shallow baking tray: a 3 mm bottom at height ``y`` and four rims ``rim`` high."""
+    b, yt = 0.003, y + rim
+    return [
+        box("tray", f"{prefix}bottom", (x0, y, z0), (x1, y + b, z1)),
+        box("tray", f"{prefix}rim_l", (x0, y + b, z0), (x0 + b, yt, z1)),
+        box("tray", f"{prefix}rim_r", (x1 - b, y + b, z0), (x1, yt, z1)),
+        box("tray", f"{prefix}rim_b", (x0 + b, y + b, z0), (x1 - b, yt, z0 + b)),
+        box("tray", f"{prefix}rim_f", (x0 + b, y + b, z1 - b), (x1 - b, yt, z1)),
+    ]
+
+
 def make_oven(rng: np.random.Generator):
-    """A cavity with a bottom-hinged door, a control panel above it (knobs optional), a plinth."""
+    """A cavity with a bottom-hinged door, a control panel above it (knobs with grip fins, push
+    buttons), an optional plinth, rack and baking tray."""
     w, h, d = draw(rng, 0.5, 0.9), draw(rng, 0.5, 0.95), draw(rng, 0.5, 0.7)
     t = draw(rng, 0.015, 0.03)
     x0, x1, z0, zf = -w / 2, w / 2, -d / 2, d / 2
@@ -31,30 +68,36 @@ def make_oven(rng: np.random.Generator):
         yr = draw(rng, ycav0 + 0.3 * (ycav1 - ycav0), ycav0 + 0.7 * (ycav1 - ycav0))
         body.append(box("rack", "rack", (x0 + t, yr, z0 + t + 0.01), (x1 - t, yr + 0.006,
                                                                      zf - 0.03)))
-    n_knobs = int(rng.integers(0, 7))
-    knob_r = draw(rng, 0.012, 0.022)
-    for k in range(n_knobs):
-        kx = x0 + (k + 1) * w / (n_knobs + 1)
-        body.append(cylinder("knob", f"knob{k}", (kx, ycav1 + panel_h / 2, zf + 0.01), "z",
-                             knob_r, 0.02))
+    has_tray = bool(rng.random() < 0.5)
+    if has_tray:
+        body += _tray("tray_", x0 + t + 0.01, x1 - t - 0.01, ycav0 + t + 0.01, z0 + t + 0.01,
+                      zf - 0.04, draw(rng, 0.012, 0.025))
+    controls, n_knobs, n_buttons = _oven_controls(rng, x0, w, ycav1 + panel_h / 2, zf, panel_h)
+    body += controls
     style = pick(rng, ("bar", "flat_bar", "none"), (0.55, 0.3, 0.15))
     oven_door = door("door_0", "door", (x0, x1), (ycav0, ycav1 - 0.002), zf, draw(rng, 0.02, 0.05),
                      "bottom", 90, style, draw(rng, 0.01, 0.018), rng, bool(rng.random() < 0.5))
     if rng.random() < 0.6:  # a window: a slab proud of the door's front face
-        face = max(p.frame[2, 3] + p.half[2] for p in oven_door.pieces if p.label == "door_surface")
-        mx, my0, my1 = 0.2 * w, ycav0 + 0.25 * (ycav1 - ycav0), ycav0 + 0.7 * (ycav1 - ycav0)
-        window = box("glass", "door_0_glass", (x0 + mx, my0, face - 0.005), (x1 - mx, my1,
-                                                                          face + 0.002))
-        oven_door = _with_piece(oven_door, window)
-    return body, [oven_door], {"knobs": n_knobs, "handle": style, "plinth": bool(base_h)}
+        oven_door = _with_window(oven_door, x0 + 0.2 * w, x1 - 0.2 * w,
+                                 ycav0 + 0.25 * (ycav1 - ycav0), ycav0 + 0.7 * (ycav1 - ycav0))
+    return body, [oven_door], {"knobs": n_knobs, "buttons": n_buttons, "handle": style,
+                               "plinth": bool(base_h), "tray": has_tray}
 
 
 def _with_piece(part, piece):
     return replace(part, pieces=part.pieces + (piece,))
 
 
+def _with_window(part, x0, x1, y0, y1):
+    """The door ``part`` with a glass slab over ``x0..x1`` by ``y0..y1`` proud of its face."""
+    face = max(p.frame[2, 3] + p.half[2] for p in part.pieces if p.label == "door_surface")
+    return _with_piece(part, box("glass", f"{part.name}_glass", (x0, y0, face - 0.005),
+                                 (x1, y1, face + 0.002)))
+
+
 def make_microwave(rng: np.random.Generator):
-    """A cavity and a control strip side by side; a side-hinged door over the cavity."""
+    """A cavity and a control strip (buttons, an optional knob) side by side; a thin side-hinged
+    door over the cavity, optionally with a window."""
     w, h, d = draw(rng, 0.4, 0.62), draw(rng, 0.25, 0.4), draw(rng, 0.3, 0.48)
     t = draw(rng, 0.012, 0.025)
     x0, x1, z0, zf = -w / 2, w / 2, -d / 2, d / 2
@@ -72,17 +115,25 @@ def make_microwave(rng: np.random.Generator):
         by = y1 - (k + 1) * h / (n_buttons + 2)
         body.append(box("button", f"button{k}", (strip[0] + 0.25 * cp, by - 0.008, zf),
                         (strip[1] - 0.25 * cp, by + 0.008, zf + 0.004)))
+    has_knob = bool(rng.random() < 0.4)
+    if has_knob:
+        body += _knob("knob", (strip[0] + strip[1]) / 2, y0 + 0.18 * h, zf,
+                      min(0.3 * cp, 0.12 * h))
     if rng.random() < 0.7:
         body.append(cylinder("tray", "turntable", ((cav[0] + cav[1]) / 2, y0 + t + 0.004,
                                                    (z0 + zf) / 2 + t / 2), "y",
                              0.4 * min(cav[1] - cav[0] - 2 * t, d - t), 0.006))
-    style = pick(rng, ("bar", "flat_bar", "none"), (0.35, 0.25, 0.4))
-    mw_door = door("door_0", "door", cav, (y0, y1), zf, draw(rng, 0.015, 0.04), hinge,
+    style = pick(rng, ("bar", "flat_bar", "none"), (0.15, 0.3, 0.55))
+    mw_door = door("door_0", "door", cav, (y0, y1), zf, draw(rng, 0.01, 0.02), hinge,
                    int(rng.integers(90, 121)), style, draw(rng, 0.008, 0.014), rng,
-                   bool(rng.random() < 0.5))
+                   bool(rng.random() < 0.5), standoff_factor=1.2)
+    window = bool(rng.random() < 0.7)
+    if window:
+        cw, m = cav[1] - cav[0], 0.15 * h
+        mw_door = _with_window(mw_door, cav[0] + 0.15 * cw, cav[1] - 0.15 * cw, y0 + m, y1 - m)
     return body, [mw_door], {"panel_side": "right" if panel_right else "left",
-                             "hinges": hinge_sides([mw_door]),
-                             "buttons": n_buttons, "handle": style}
+                             "hinges": hinge_sides([mw_door]), "buttons": n_buttons,
+                             "knob": has_knob, "window": window, "handle": style}
 
 
 def make_fridge(rng: np.random.Generator):

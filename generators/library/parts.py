@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from generators.library.primitives import Piece, box, cylinder, q, qv
+from generators.library.primitives import Piece, bevelled_box, box, cylinder, q, qv
 from generators.library.spec import PartSpec
 
 HANDLE_STYLES = ("bar", "flat_bar", "knob", "none")
+#: Door fronts: a plain slab, or a slab carrying a raised, bevelled centre panel.
+PANEL_STYLES = ("flat", "raised")
 
 
 def opening_axis(edge: np.ndarray, pivot: np.ndarray, far: np.ndarray, toward: np.ndarray):
@@ -39,17 +41,18 @@ def shell(prefix: str, lo, hi, t: float) -> list[Piece]:
     ]
 
 
-def handle(style: str, node: str, face_z: float, centre, along: str, length: float, size: float):
+def handle(style: str, node: str, face_z: float, centre, along: str, length: float, size: float,
+           standoff_factor: float = 2.0):
     """Handle pieces on a face at ``z = face_z`` facing +z, centred at ``centre`` (x, y).
 
     ``along`` is the grip direction ('x' or 'y'); ``size`` sets the grip thickness (metres).
-    Bars stand off the face on two posts; a knob is a short cylinder; ``none`` is a flush
-    (recessed) front with no handle geometry.
+    Bars stand off the face on two posts, ``standoff_factor * size`` long; a knob is a short
+    cylinder; ``none`` is a flush (recessed) front with no handle geometry.
     """
     cx, cy = centre
     if style == "none":
         return []
-    standoff = 2.0 * size
+    standoff = standoff_factor * size
     if style == "knob":
         knob = cylinder("handle", node, (cx, cy, face_z + standoff), "z", 1.1 * size, 2 * standoff)
         return [knob]
@@ -89,17 +92,26 @@ def door(
     flip: bool,
     clearance: float = 0.002,
     label: str = "door_surface",
+    panel_style: str = "flat",
+    standoff_factor: float = 2.0,
 ) -> PartSpec:
     """An overlay door over ``x`` by ``y`` in front of the plane ``z = zf``.
 
     ``hinge`` is the side the hinge is on: left (-x), right (+x), top (+y) or bottom (-y). The
-    handle goes near the far edge, along that edge, at a random position along it.
+    handle goes near the far edge, along that edge, at a random position along it. A ``raised``
+    panel is a bevelled slab 4-8 mm proud of the door's face, 12 % of the door's smaller side
+    in from its edges (the slab itself stays the door's first piece).
     """
     (x0, x1), (y0, y1) = x, y
     zb = q(zf + clearance)
     zt = q(zb + thickness)
     panel = box(label, f"{name}_surface", (x0, y0, zb), (x1, y1, zt))
     w, h = x1 - x0, y1 - y0
+    front: list[Piece] = []
+    if panel_style == "raised":
+        m, rise = 0.12 * min(w, h), float(rng.uniform(0.004, 0.008))
+        front.append(bevelled_box(label, f"{name}_panel", (x0 + m, y0 + m, zt),
+                                  (x1 - m, y1 - m, zt + rise), 0.6 * rise))
     inset = 0.06 * min(w, h) + 1.5 * handle_size
     along_frac = float(rng.uniform(0.25, 0.75))
     if hinge in ("left", "right"):
@@ -118,8 +130,9 @@ def door(
         pivot = np.array([0.0, y1 if hinge == "top" else y0, zb])
         edge = np.array([1.0, 0.0, 0.0])
         far = np.array([0.0, y0 if hinge == "top" else y1, zb])
-    pieces = [panel] + handle(
-        handle_style, f"{name}_handle", zt, qv(centre), along, q(length), handle_size
+    pieces = [panel] + front + handle(
+        handle_style, f"{name}_handle", zt, qv(centre), along, q(length), handle_size,
+        standoff_factor,
     )
     axis = opening_axis(edge, pivot, far, np.array([0.0, 0.0, 1.0]))
     return PartSpec(
@@ -146,11 +159,14 @@ def drawer(
     handle_size: float,
     flip: bool,
     clearance: float = 0.003,
+    bevel: float = 0.0,
+    standoff_factor: float = 2.0,
 ) -> PartSpec:
     """A drawer filling the opening ``x`` by ``y`` whose front face is flush with ``z = zf``.
 
     ``depth`` is the whole drawer's depth (front panel included); the slider range is
-    ``travel_frac * depth``, so part of the tray always stays inside the opening.
+    ``travel_frac * depth``, so part of the tray always stays inside the opening. ``bevel``
+    (metres) chamfers the front panel's outer edges.
     """
     (x0, x1), (y0, y1) = x, y
     c = clearance
@@ -159,7 +175,8 @@ def drawer(
     zback = zf - depth
     front_t = max(wall * 1.5, 0.01)
     pieces = [
-        box("drawer_front", f"{name}_front", (fx0, fy0, zf - front_t), (fx1, fy1, zf)),
+        bevelled_box("drawer_front", f"{name}_front", (fx0, fy0, zf - front_t), (fx1, fy1, zf),
+                     bevel),
         box("drawer_bottom", f"{name}_bottom", (fx0, fy0, zback), (fx1, fy0 + wall, zf - front_t)),
         box("drawer_side", f"{name}_side_l", (fx0, fy0 + wall, zback),
             (fx0 + wall, tray_top, zf - front_t)),
@@ -172,7 +189,7 @@ def drawer(
     length = min(0.45 * w, 0.35)
     pieces += handle(
         handle_style, f"{name}_handle", zf, qv(((fx0 + fx1) / 2, fy0 + 0.6 * (fy1 - fy0))),
-        "x", q(length), handle_size,
+        "x", q(length), handle_size, standoff_factor,
     )
     return PartSpec(
         name=name,

@@ -1,13 +1,15 @@
-"""Closed mesh primitives (boxes, cylinders) the built-in library builds every object from.
+"""Closed mesh primitives the built-in library builds every object from: boxes, capped cylinders
+and convex solids (bevelled slabs, tapered legs, extruded convex profiles).
 
 Frame: the *mesh frame* of PartNet-Mobility / ShapeNet: y up, the object's front facing +z, x to
 the object's left-right. Units: metres. Every primitive is one watertight trimesh made by
-``trimesh.creation``; its vertices are rounded to 1e-6 so that the in-memory mesh and the OBJ
+``trimesh.creation`` (boxes, cylinders) or ``trimesh.convex.convex_hull`` (convex solids); its
+vertices are rounded to 1e-6 so that the in-memory mesh and the OBJ
 written with ``%.6f`` are the same numbers.
 
-A :class:`Piece` keeps, besides the mesh, the primitive's analytic shape (box half extents or
-cylinder radius/half height in its own frame), which lets tests decide exactly whether a point is
-inside it.
+A :class:`Piece` keeps, besides the mesh, the primitive's analytic shape (box half extents,
+cylinder radius/half height in its own frame, or a convex solid's face planes), which lets tests
+decide exactly whether a point is inside it.
 """
 
 from __future__ import annotations
@@ -47,8 +49,9 @@ class Piece:
 
     ``label`` is its PartNet-style semantic name (``door_surface``, ``handle``, ...); pieces of
     one link that share ``node`` form one leaf node of ``result.json`` (e.g. a bar handle's grip
-    and posts). ``kind`` is ``box`` or ``cylinder``; ``frame`` (4x4) places the primitive's own
-    frame; ``half`` is (hx, hy, hz) for a box, (r, r, half height along local z) for a cylinder.
+    and posts). ``kind`` is ``box``, ``cylinder`` or ``convex``; ``frame`` (4x4) places the
+    primitive's own frame; ``half`` is (hx, hy, hz) for a box, (r, r, half height along local z)
+    for a cylinder, and a convex solid's bounding-box half extents (``frame`` at its centre).
     """
 
     label: str
@@ -63,6 +66,12 @@ class Piece:
         local = (np.asarray(points, dtype=np.float64) - self.frame[:3, 3]) @ self.frame[:3, :3]
         if self.kind == "box":
             return np.all(np.abs(local) < self.half - margin, axis=1)
+        if self.kind == "convex":
+            # Inside a convex solid = behind every face plane (outward normals) by the margin.
+            normals = np.asarray(self.mesh.face_normals)
+            offsets = np.einsum("ij,ij->i", normals, self.mesh.triangles[:, 0])
+            pts = np.asarray(points, dtype=np.float64)
+            return np.all(pts @ normals.T - offsets < -margin, axis=1)
         radial = np.linalg.norm(local[:, :2], axis=1)
         return (radial < self.half[0] - margin) & (np.abs(local[:, 2]) < self.half[2] - margin)
 
@@ -95,6 +104,58 @@ def cylinder(label: str, node: str, centre, axis: str, radius: float, length: fl
     )
     half = np.array([q(radius), q(radius), q(length) / 2.0])
     return Piece(label, node, "cylinder", frame, half, _rounded(mesh))
+
+
+def convex(label: str, node: str, points) -> Piece:
+    """The convex hull of ``points`` (mesh frame), as one closed solid."""
+    pts = np.array([qv(p) for p in points], dtype=np.float64)
+    mesh = _rounded(trimesh.convex.convex_hull(pts))
+    lo, hi = mesh.bounds
+    if np.any(hi - lo <= 0):
+        raise ValueError(f"convex {label!r}: expected points spanning a solid, got {lo} .. {hi}")
+    frame = np.eye(4)
+    frame[:3, 3] = (lo + hi) / 2.0
+    return Piece(label, node, "convex", frame, (hi - lo) / 2.0, mesh)
+
+
+def bevelled_box(label: str, node: str, lo, hi, bevel: float, face: str = "+z") -> Piece:
+    """A box ``lo``..``hi`` whose ``face`` (``+z``: the front, ``+y``: the top) has its four edges
+    chamfered by ``bevel`` (metres, across and in depth): a raised panel, a bevelled drawer front
+    or table top. ``bevel <= 0`` gives the plain box."""
+    lo, hi = qv(lo), qv(hi)
+    n = 2 if face == "+z" else 1  # the chamfered face's normal axis
+    a, b = [k for k in range(3) if k != n]
+    ext = hi - lo
+    bev = min(bevel, 0.45 * ext[a], 0.45 * ext[b], 0.9 * ext[n])
+    if bev <= 0:
+        return box(label, node, lo, hi)
+    points = []
+    for u in (lo[a], hi[a]):
+        for v in (lo[b], hi[b]):
+            for w in (lo[n], hi[n] - bev):
+                p = np.zeros(3)
+                p[a], p[b], p[n] = u, v, w
+                points.append(p)
+    for u in (lo[a] + bev, hi[a] - bev):
+        for v in (lo[b] + bev, hi[b] - bev):
+            p = np.zeros(3)
+            p[a], p[b], p[n] = u, v, hi[n]
+            points.append(p)
+    return convex(label, node, points)
+
+
+def frustum(label: str, node: str, bottom, top, y0: float, y1: float) -> Piece:
+    """A vertical (along y) tapered post: rectangle ``bottom`` = (x0, z0, x1, z1) at ``y0``,
+    rectangle ``top`` at ``y1``; a tapered table leg or foot."""
+    (bx0, bz0, bx1, bz1), (tx0, tz0, tx1, tz1) = bottom, top
+    pts = [(x, y0, z) for x in (bx0, bx1) for z in (bz0, bz1)]
+    pts += [(x, y1, z) for x in (tx0, tx1) for z in (tz0, tz1)]
+    return convex(label, node, pts)
+
+
+def extruded_x(label: str, node: str, profile, x0: float, x1: float) -> Piece:
+    """A convex ``profile`` of (y, z) points extruded along x from ``x0`` to ``x1``."""
+    return convex(label, node, [(x, y, z) for x in (x0, x1) for y, z in profile])
 
 
 def pieces_mesh(pieces: list[Piece]) -> trimesh.Trimesh:

@@ -1,9 +1,9 @@
 """Generators for the small objects: laptop, eyeglasses, stapler (mesh frame, metres).
 
 Each ``make_<category>(rng)`` returns ``(body pieces, parts, features)``; see ``furniture.py``.
-Rest is the closed state for the laptop (lid down) and the stapler (arm down); for eyeglasses it
-is the worn pose with the temples unfolded, as ShapeNet-derived meshes have it, and "opening"
-folds a temple inward behind the frame by 90 degrees.
+Rest is the closed state for the laptop (lid down) and the stapler (arm down on the base plate);
+for eyeglasses it is the worn pose with the temples unfolded, as ShapeNet-derived meshes have it,
+and "opening" folds a temple inward behind the frame by 90 degrees.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 
 from generators.library.furniture import draw, pick
 from generators.library.parts import opening_axis
-from generators.library.primitives import Piece, box, cylinder, q, qv
+from generators.library.primitives import Piece, box, cylinder, extruded_x, q, qv
 from generators.library.spec import PartSpec
 
 _X = np.array([1.0, 0.0, 0.0])
@@ -20,12 +20,15 @@ _Y = np.array([0.0, 1.0, 0.0])
 
 
 def make_laptop(rng: np.random.Generator):
-    """A base slab (keyboard, touchpad, optional feet) and a lid hinged at its back top edge."""
+    """A wedge-shaped base (keyboard, touchpad, optional feet) and a lid hinged at its back top
+    edge; the base's underside rises towards the front."""
     w, dp = draw(rng, 0.28, 0.42), draw(rng, 0.19, 0.29)
-    tb, tl = draw(rng, 0.012, 0.025), draw(rng, 0.004, 0.01)
+    tb, tl = draw(rng, 0.007, 0.016), draw(rng, 0.008, 0.02)
     c = 0.002
     x0, x1, z0, z1 = -w / 2, w / 2, -dp / 2, dp / 2
-    body: list[Piece] = [box("base_body", "base", (x0, 0.0, z0), (x1, tb, z1))]
+    lift = draw(rng, 0.0, 0.5) * tb  # the underside's height at the front edge
+    body: list[Piece] = [extruded_x("base_body", "base", [(0.0, z0), (tb, z0), (tb, z1),
+                                                          (lift, z1)], x0, x1)]
     kw, kz = draw(rng, 0.75, 0.9) * w, draw(rng, 0.35, 0.5) * dp
     kz0 = z0 + draw(rng, 0.03, 0.06)
     body.append(box("keyboard", "keyboard", (-kw / 2, tb - 0.001, kz0), (kw / 2, tb + 0.001,
@@ -42,7 +45,8 @@ def make_laptop(rng: np.random.Generator):
         for i, (fx, fz) in enumerate(((x0, z0), (x1, z0), (x0, z1), (x1, z1))):
             cx = fx + (0.025 if fx < 0 else -0.025)
             cz = fz + (0.025 if fz < 0 else -0.025)
-            body.append(cylinder("foot", f"foot{i}", (cx, -0.0015, cz), "y", 0.006, 0.003))
+            yb = lift * (cz - z0) / (z1 - z0)  # the underside's height there
+            body.append(cylinder("foot", f"foot{i}", (cx, yb - 0.0015, cz), "y", 0.006, 0.003))
     lid_inset = draw(rng, 0.0, 0.006)
     ly = q(tb + c)
     lid = [box("screen", "lid", (x0 + lid_inset, ly, z0), (x1 - lid_inset, ly + tl,
@@ -51,7 +55,7 @@ def make_laptop(rng: np.random.Generator):
     axis = opening_axis(_X, pivot, np.array([0.0, ly, z1]), _Y)
     part = PartSpec("screen", "screen", "hinge", tuple(lid), pivot, axis,
                     int(rng.integers(110, 136)), bool(rng.random() < 0.5))
-    return body, [part], {"touchpad": has_pad, "feet": has_feet}
+    return body, [part], {"touchpad": has_pad, "feet": has_feet, "wedge": lift > 0}
 
 
 def make_eyeglasses(rng: np.random.Generator):
@@ -115,31 +119,45 @@ def make_eyeglasses(rng: np.random.Generator):
 
 
 def make_stapler(rng: np.random.Generator):
-    """A base with an anvil and a rear post; the top arm (cover, magazine) hinges at the back."""
+    """A rear post (the body) and two parts hinged at its back: the top arm (cover, magazine,
+    optional round nose) lifting up about the post's top, and the base plate (with its anvil and
+    a nose sloping down) swinging down about the post's bottom, as a stapler opens for tacking.
+    The arm always stays above the plate's top plane and the plate below it, at any two angles.
+    """
     ls, ws = draw(rng, 0.12, 0.2), draw(rng, 0.03, 0.055)
     tb = draw(rng, 0.008, 0.016)
     hp, lp = draw(rng, 0.015, 0.03), draw(rng, 0.02, 0.035)
     c = 0.0015
     z0, z1 = -ls / 2, ls / 2
-    body: list[Piece] = [box("base_body", "base", (-ws / 2, 0.0, z0), (ws / 2, tb, z1))]
     wp = draw(rng, 0.6, 0.9) * ws
-    body.append(box("base_body", "post", (-wp / 2, tb, z0), (wp / 2, tb + hp, z0 + lp)))
-    body.append(box("anvil", "anvil", (-0.3 * ws, tb, z1 - 0.04), (0.3 * ws, tb + 0.0015,
-                                                                    z1 - 0.005)))
+    body: list[Piece] = [box("base_body", "post", (-wp / 2, tb + c, z0), (wp / 2, tb + hp,
+                                                                         z0 + lp))]
+    nose = draw(rng, 0.4, 1.0)  # the plate's height at its front end, over its height
+    plate = [
+        box("base", "plate", (-ws / 2, 0.0, z0), (ws / 2, tb, z1 - 0.02)),
+        extruded_x("base", "plate_nose", [(0.0, z1 - 0.02), (tb, z1 - 0.02), (nose * tb, z1),
+                                          (0.0, z1)], -ws / 2, ws / 2),
+        box("anvil", "anvil", (-0.3 * ws, tb, z1 - 0.04), (0.3 * ws, tb + 0.0015, z1 - 0.02)),
+    ]
     la = draw(rng, 0.85, 1.0) * ls
-    wa, ha = draw(rng, 0.7, 1.0) * ws, draw(rng, 0.012, 0.025)
+    wa, ha = draw(rng, 0.7, 1.0) * ws, draw(rng, 0.015, 0.03)
     ya = q(tb + hp + c)
     pieces = [box("lid", "cover", (-wa / 2, ya, z0), (wa / 2, ya + ha, z0 + la))]
     has_magazine = bool(rng.random() < 0.7)
     if has_magazine:
-        mh = draw(rng, 0.3, 0.7) * hp
-        pieces.append(box("magazine", "magazine", (-0.3 * wa, ya - mh, z0 + lp + c),
-                          (0.3 * wa, ya, z0 + la - 0.005)))
-    pivot = qv((0.0, ya, z0))
-    axis = opening_axis(_X, pivot, np.array([0.0, ya, z0 + la]), _Y)
+        mh, mw = draw(rng, 0.3, 0.7) * hp, draw(rng, 0.4, 0.7) * wa
+        pieces.append(box("magazine", "magazine", (-mw / 2, ya - mh, z0 + lp + c),
+                          (mw / 2, ya, z0 + la - 0.005)))
     style = pick(rng, ("flat", "rounded"))
     if style == "rounded":  # a rounded nose on the cover's front end
         pieces.append(cylinder("lid", "nose", (0.0, ya + ha / 2, z0 + la), "x", ha / 2, wa))
-    part = PartSpec("lid", "lid", "hinge", tuple(pieces), pivot, axis, int(rng.integers(30, 61)),
-                    bool(rng.random() < 0.5))
-    return body, [part], {"magazine": has_magazine, "nose": style}
+    arm_pivot, plate_pivot = qv((0.0, ya, z0)), qv((0.0, 0.0, z0))
+    up = opening_axis(_X, arm_pivot, np.array([0.0, ya, z0 + la]), _Y)
+    down = opening_axis(_X, plate_pivot, np.array([0.0, 0.0, z1]), -_Y)
+    parts = [
+        PartSpec("lid", "lid", "hinge", tuple(pieces), arm_pivot, up, int(rng.integers(30, 61)),
+                 bool(rng.random() < 0.5)),
+        PartSpec("base", "base", "hinge", tuple(plate), plate_pivot, down,
+                 int(rng.integers(30, 61)), bool(rng.random() < 0.5)),
+    ]
+    return body, parts, {"magazine": has_magazine, "nose": style}

@@ -27,7 +27,7 @@ from generators.library.primitives import Piece, pieces_mesh
 #: The root-to-base rotation every PartNet-Mobility URDF carries, as its text and its value.
 BASE_RPY_TEXT = "1.570796326794897 0 -1.570796326794897"
 BASE_RPY = (1.570796326794897, 0.0, -1.570796326794897)
-GENERATOR_VERSION = "cartbench-library/1"
+GENERATOR_VERSION = "cartbench-library/2"
 SOURCE_NAME = "cartbench-library"
 
 

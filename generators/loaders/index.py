@@ -5,10 +5,15 @@ from __future__ import annotations
 
 import os
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from cartbench.errors import DataFormatError
+from cartbench.errors import CartbenchError, DataFormatError
+
+if TYPE_CHECKING:
+    from generators.articulation import ArticulatedObject
 
 
 @dataclass(frozen=True)
@@ -28,6 +33,22 @@ class IndexEntry:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    @classmethod
+    def of(cls, obj: ArticulatedObject, folder: Path) -> IndexEntry:
+        """The entry of a loaded object (its ``metadata`` holds ``in_benchmark`` and
+        ``warnings``) read from ``folder``."""
+        commandable = obj.commandable_joints
+        return cls(
+            object_id=obj.object_id,
+            category=obj.category,
+            source=obj.source,
+            path=str(folder),
+            num_revolute=sum(1 for j in commandable if j.type == "revolute"),
+            num_prismatic=sum(1 for j in commandable if j.type == "prismatic"),
+            in_benchmark=obj.metadata["in_benchmark"],
+            num_warnings=len(obj.metadata["warnings"]),
+        )
+
 
 @dataclass
 class LoadIndex:
@@ -41,6 +62,17 @@ class LoadIndex:
             entries=sorted([*self.entries, *other.entries], key=lambda e: e.path),
             skipped=sorted([*self.skipped, *other.skipped]),
         )
+
+    def build_or_skip(self, folder: Path,
+                      build: Callable[[], ArticulatedObject]) -> ArticulatedObject | None:
+        """``build()``, or None with the folder and the reason added to ``skipped``."""
+        try:
+            return build()
+        except CartbenchError as exc:
+            self.skipped.append((str(folder), str(exc)))
+        except Exception as exc:  # an unexpected failure in one object must not stop the rest
+            self.skipped.append((str(folder), f"{type(exc).__name__}: {exc}"))
+        return None
 
     def category_counts(self) -> dict[str, int]:
         return dict(sorted(Counter(e.category for e in self.entries).items()))

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cartbench.errors import CartbenchError, DataFormatError
+from cartbench.errors import DataFormatError
 from generators.articulation import ArticulatedObject, Joint
 from generators.front import face_front
 from generators.loaders.common import (
@@ -147,17 +147,11 @@ def cross_check(obj: ArticulatedObject, annotation, path: Path) -> list[str]:
     """
     if not isinstance(annotation, list):
         return [f"{path.name}: expected a list of link entries, got {type(annotation).__name__}"]
-    out: list[str] = []
+    entries, out = _annotation_entries(annotation, path)
     parent_joint = {j.child: j for j in obj.joints}
     zero = {j.name: 0.0 for j in obj.joints if j.type != "fixed"}
     poses = obj.link_poses(zero)
     frames = obj.joint_frames(zero)
-    entries: dict[int, dict] = {}
-    for i, entry in enumerate(annotation):
-        if not isinstance(entry, dict) or not isinstance(entry.get("id"), int):
-            out.append(f"{path.name} entry {i}: expected an object with an integer 'id'")
-            continue
-        entries[entry["id"]] = entry
     roots = [e for e in entries.values() if e.get("parent") == -1]
     root_link = f"link_{roots[0]['id']}" if len(roots) == 1 else None
     if root_link is None or root_link not in obj.links:
@@ -169,34 +163,12 @@ def cross_check(obj: ArticulatedObject, annotation, path: Path) -> list[str]:
         if link not in obj.links:
             out.append(f"{link}: in {path.name} but not in the URDF")
             continue
-        chain = []  # URDF joints from the annotated parent down to the link
-        j = parent_joint.get(link)
-        while j is not None:
-            chain.insert(0, j)
-            if not j.parent.endswith("_helper"):
-                break
-            j = parent_joint.get(j.parent)
-        urdf_parent = chain[0].parent if chain else None
-        want_parent = "base" if entry.get("parent") == -1 else f"link_{entry.get('parent')}"
-        if entry.get("parent") == -1 and urdf_parent in (None, "base"):
-            pass
-        elif urdf_parent != want_parent:
-            out.append(f"{link}: parent is {urdf_parent!r} in the URDF, {want_parent!r} in "
-                       f"{path.name}")
-        want_types = _expected_types(entry)
-        got_types = tuple(j.type for j in chain)
-        if want_types is None:
-            out.append(f"{link}: unknown joint word {entry.get('joint')!r} in {path.name}")
-            continue
-        if entry.get("parent") == -1:
-            continue
-        if got_types != want_types:
-            out.append(f"{link}: URDF joint type(s) {list(got_types)}, {path.name} says "
-                       f"{entry.get('joint')!r} -> {list(want_types)}")
-            continue
-        if want_types == ("fixed",):
-            continue
-        out.extend(_check_motion(link, chain[0], entry, frames, to_ref, path))
+        chain = _joint_chain(parent_joint, link)
+        out.extend(_check_parent(link, entry, chain, path))
+        type_problems = _check_types(link, entry, chain, path)
+        out.extend(type_problems)
+        if not type_problems and _moves(entry):
+            out.extend(_check_motion(link, chain[0], entry, frames, to_ref, path))
     annotated = {f"link_{i}" for i in entries}
     for link in sorted(obj.links):
         if link != obj.root and not link.endswith("_helper") and link not in annotated:
@@ -204,7 +176,61 @@ def cross_check(obj: ArticulatedObject, annotation, path: Path) -> list[str]:
     return out
 
 
+def _annotation_entries(annotation: list, path: Path) -> tuple[dict[int, dict], list[str]]:
+    """The annotation's entries by link id, and a problem for each entry without one."""
+    entries: dict[int, dict] = {}
+    problems: list[str] = []
+    for i, entry in enumerate(annotation):
+        if not isinstance(entry, dict) or not isinstance(entry.get("id"), int):
+            problems.append(f"{path.name} entry {i}: expected an object with an integer 'id'")
+            continue
+        entries[entry["id"]] = entry
+    return entries, problems
+
+
+def _joint_chain(parent_joint: dict[str, Joint], link: str) -> list[Joint]:
+    """URDF joints from the annotated parent down to ``link`` (through screw helper links)."""
+    chain: list[Joint] = []
+    j = parent_joint.get(link)
+    while j is not None:
+        chain.insert(0, j)
+        if not j.parent.endswith("_helper"):
+            break
+        j = parent_joint.get(j.parent)
+    return chain
+
+
+def _moves(entry: dict) -> bool:
+    """Whether the entry is a moving part below the root (its motion is then checked)."""
+    return entry.get("parent") != -1 and _expected_types(entry) != ("fixed",)
+
+
+def _check_parent(link: str, entry: dict, chain: list[Joint], path: Path) -> list[str]:
+    """The URDF parent of ``link`` against the annotation's (``base`` for the root entry)."""
+    urdf_parent = chain[0].parent if chain else None
+    want_parent = "base" if entry.get("parent") == -1 else f"link_{entry.get('parent')}"
+    if entry.get("parent") == -1 and urdf_parent in (None, "base"):
+        return []
+    if urdf_parent == want_parent:
+        return []
+    return [f"{link}: parent is {urdf_parent!r} in the URDF, {want_parent!r} in {path.name}"]
+
+
+def _check_types(link: str, entry: dict, chain: list[Joint], path: Path) -> list[str]:
+    """The URDF joint type(s) of ``link`` against the annotation's joint word (not checked
+    for the root entry). A problem here means the motion cannot be compared."""
+    want_types = _expected_types(entry)
+    if want_types is None:
+        return [f"{link}: unknown joint word {entry.get('joint')!r} in {path.name}"]
+    got_types = tuple(j.type for j in chain)
+    if entry.get("parent") == -1 or got_types == want_types:
+        return []
+    return [f"{link}: URDF joint type(s) {list(got_types)}, {path.name} says "
+            f"{entry.get('joint')!r} -> {list(want_types)}"]
+
+
 def _check_motion(link, joint, entry, frames, to_ref, path) -> list[str]:
+    """The joint's axis direction, hinge line and limits against the entry's ``jointData``."""
     data = entry.get("jointData") or {}
     axis_data, limit = data.get("axis") or {}, data.get("limit") or {}
     try:
@@ -213,22 +239,13 @@ def _check_motion(link, joint, entry, frames, to_ref, path) -> list[str]:
         a, b = float(limit["a"]), float(limit["b"])
     except (KeyError, TypeError, ValueError):
         return [f"{link}: {path.name} jointData lacks axis.origin/direction or limit.a/b"]
-    out = []
     norm = float(np.linalg.norm(direction))
     if not norm > 1e-12:
         return [f"{link}: {path.name} axis direction has norm 0"]
     direction /= norm
     frame = to_ref @ frames[joint.name]
     axis = frame[:3, :3] @ joint.axis
-    flipped = b < a
-    sign = -1.0 if flipped else 1.0
-    cos = float(np.dot(axis, sign * direction))
-    if joint.type == "continuous":
-        cos = abs(cos)
-    if cos < AXIS_COS_TOL:
-        out.append(f"{link}: URDF axis {np.round(axis, 6).tolist()} (mesh frame), {path.name} "
-                   f"direction {np.round(direction, 6).tolist()} with a={a}, b={b} expects "
-                   f"{np.round(sign * direction, 6).tolist()}")
+    out = _check_direction(link, joint, axis, direction, a, b, path)
     if entry.get("joint") == "hinge":
         offset = origin - frame[:3, 3]
         dist = float(np.linalg.norm(offset - np.dot(offset, axis) * axis))
@@ -236,18 +253,41 @@ def _check_motion(link, joint, entry, frames, to_ref, path) -> list[str]:
             out.append(f"{link}: the URDF hinge axis passes {dist:.6g} mesh units from "
                        f"{path.name} axis.origin {origin.tolist()}")
     if joint.type in ("revolute", "prismatic") and not limit.get("noLimit"):
-        lo, hi = (-a, -b) if flipped else (a, b)
-        if entry.get("joint") == "hinge":
-            lo, hi, tol, unit = math.radians(lo), math.radians(hi), ANGLE_TOL, "rad"
-        else:
-            tol, unit = LENGTH_TOL * max(1.0, abs(lo), abs(hi)), "mesh units"
-        if abs(joint.lower - lo) > tol or abs(joint.upper - hi) > tol:
-            hint = ""
-            if entry.get("joint") == "hinge" and abs(joint.upper - math.degrees(hi)) < 1e-3 and hi:
-                hint = " (the URDF limits look like degrees)"
-            out.append(f"{link}: URDF limits [{joint.lower:.6g}, {joint.upper:.6g}], {path.name} "
-                       f"a={a}, b={b} gives [{lo:.6g}, {hi:.6g}] {unit}{hint}")
+        out.extend(_check_limits(link, joint, entry.get("joint") == "hinge", a, b, path))
     return out
+
+
+def _check_direction(link: str, joint: Joint, axis: np.ndarray, direction: np.ndarray,
+                     a: float, b: float, path: Path) -> list[str]:
+    """The URDF axis (mesh frame) against the annotated unit ``direction``, flipped when
+    ``b < a`` (either sign for a continuous joint)."""
+    sign = -1.0 if b < a else 1.0
+    cos = float(np.dot(axis, sign * direction))
+    if joint.type == "continuous":
+        cos = abs(cos)
+    if cos >= AXIS_COS_TOL:
+        return []
+    return [f"{link}: URDF axis {np.round(axis, 6).tolist()} (mesh frame), {path.name} "
+            f"direction {np.round(direction, 6).tolist()} with a={a}, b={b} expects "
+            f"{np.round(sign * direction, 6).tolist()}"]
+
+
+def _check_limits(link: str, joint: Joint, hinge: bool, a: float, b: float,
+                  path: Path) -> list[str]:
+    """The URDF limits against the annotated ``[a, b]`` (hinge degrees as radians; ``[-a, -b]``
+    when ``b < a``)."""
+    lo, hi = (-a, -b) if b < a else (a, b)
+    if hinge:
+        lo, hi, tol, unit = math.radians(lo), math.radians(hi), ANGLE_TOL, "rad"
+    else:
+        tol, unit = LENGTH_TOL * max(1.0, abs(lo), abs(hi)), "mesh units"
+    if abs(joint.lower - lo) <= tol and abs(joint.upper - hi) <= tol:
+        return []
+    hint = ""
+    if hinge and abs(joint.upper - math.degrees(hi)) < 1e-3 and hi:
+        hint = " (the URDF limits look like degrees)"
+    return [f"{link}: URDF limits [{joint.lower:.6g}, {joint.upper:.6g}], {path.name} "
+            f"a={a}, b={b} gives [{lo:.6g}, {hi:.6g}] {unit}{hint}"]
 
 
 def _read_meta(folder: Path) -> dict:
@@ -321,27 +361,8 @@ def index_partnet_mobility(
     wanted = {c.lower() for c in categories} if categories else None
     index = LoadIndex()
     for folder in find_object_folders(root, URDF_FILE):
-        try:
-            obj = _build(folder, load_meshes=load_meshes)
-        except CartbenchError as exc:
-            index.skipped.append((str(folder), str(exc)))
+        obj = index.build_or_skip(folder, lambda f=folder: _build(f, load_meshes=load_meshes))
+        if obj is None or (wanted is not None and obj.category not in wanted):
             continue
-        except Exception as exc:  # an unexpected failure in one object must not stop the rest
-            index.skipped.append((str(folder), f"{type(exc).__name__}: {exc}"))
-            continue
-        if wanted is not None and obj.category not in wanted:
-            continue
-        commandable = obj.commandable_joints
-        index.entries.append(
-            IndexEntry(
-                object_id=obj.object_id,
-                category=obj.category,
-                source=SOURCE,
-                path=str(folder),
-                num_revolute=sum(1 for j in commandable if j.type == "revolute"),
-                num_prismatic=sum(1 for j in commandable if j.type == "prismatic"),
-                in_benchmark=obj.metadata["in_benchmark"],
-                num_warnings=len(obj.metadata["warnings"]),
-            )
-        )
+        index.entries.append(IndexEntry.of(obj, folder))
     return index

@@ -36,11 +36,12 @@ Units after loading: D; ``scale_to_source`` converts back to the mesh units.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from cartbench.errors import CartbenchError, DataFormatError
+from cartbench.errors import DataFormatError
 from generators.articulation import (
     ArticulatedObject,
     Joint,
@@ -114,35 +115,42 @@ def _walk(tree, path: Path) -> list[tuple[dict, str | None]]:
     stack: list[tuple[object, str | None, str]] = [(tree, None, "root node")]
     while stack:
         node, parent, label = stack.pop()
-        where = f"{path} {label}"
-        if not isinstance(node, dict):
-            raise DataFormatError(f"{where}: expected an object, got {type(node).__name__}")
-        name = node.get("dof_name")
-        if not isinstance(name, str) or not name:
-            raise DataFormatError(f"{where}: expected a non-empty string 'dof_name', got {name!r}")
-        where = f"{path} node {name!r}"
-        if name in seen:
-            raise DataFormatError(f"{where}: dof_name appears twice")
-        seen.add(name)
-        motion = node.get("motion_type")
-        if motion not in MOTION_TYPES:
-            raise DataFormatError(
-                f"{where}: unknown motion_type {motion!r}; expected one of {sorted(MOTION_TYPES)}"
-            )
-        if parent is None and motion != "none":
-            raise DataFormatError(f"{where}: the root node must have motion_type 'none'")
-        if motion != "none":
-            _vector(node, "center", where)
-            direction = _vector(node, "direction", where)
-            if not np.linalg.norm(direction) > 1e-12:
-                raise DataFormatError(f"{where}: expected a non-zero 'direction', got norm 0")
-        children = node.get("children", [])
-        if not isinstance(children, list):
-            raise DataFormatError(f"{where}: expected 'children' as a list")
+        name, children = _check_node(node, parent, f"{path} {label}", path, seen)
         out.append((node, parent))
         for i, child in reversed(list(enumerate(children))):
             stack.append((child, name, f"child {i} of {name!r}"))
     return out
+
+
+def _check_node(node, parent: str | None, where: str, path: Path,
+                seen: set[str]) -> tuple[str, list]:
+    """One motion-tree node's ``dof_name`` (added to ``seen``) and ``children``, after checking
+    its name is new, its motion type known (``none`` at the root) and its axis usable."""
+    if not isinstance(node, dict):
+        raise DataFormatError(f"{where}: expected an object, got {type(node).__name__}")
+    name = node.get("dof_name")
+    if not isinstance(name, str) or not name:
+        raise DataFormatError(f"{where}: expected a non-empty string 'dof_name', got {name!r}")
+    where = f"{path} node {name!r}"
+    if name in seen:
+        raise DataFormatError(f"{where}: dof_name appears twice")
+    seen.add(name)
+    motion = node.get("motion_type")
+    if motion not in MOTION_TYPES:
+        raise DataFormatError(
+            f"{where}: unknown motion_type {motion!r}; expected one of {sorted(MOTION_TYPES)}"
+        )
+    if parent is None and motion != "none":
+        raise DataFormatError(f"{where}: the root node must have motion_type 'none'")
+    if motion != "none":
+        _vector(node, "center", where)
+        direction = _vector(node, "direction", where)
+        if not np.linalg.norm(direction) > 1e-12:
+            raise DataFormatError(f"{where}: expected a non-zero 'direction', got norm 0")
+    children = node.get("children", [])
+    if not isinstance(children, list):
+        raise DataFormatError(f"{where}: expected 'children' as a list")
+    return name, children
 
 
 def _reference_vertices(name, parent_of, meshes) -> np.ndarray:
@@ -183,6 +191,39 @@ def _prismatic_sign(verts, ref, u, to_object) -> tuple[float | None, str]:
     return None, "ambiguous"
 
 
+@dataclass
+class _Parts:
+    """The parts of a motion tree: links (meshes in the link frame), their centres and rest
+    vertices (mesh frame), parent dof names, and (node, parent, joint kind) of each non-root."""
+
+    links: dict[str, Link] = field(default_factory=dict)
+    centres: dict[str, np.ndarray] = field(default_factory=dict)
+    rest_verts: dict[str, np.ndarray] = field(default_factory=dict)
+    parent_of: dict[str, str | None] = field(default_factory=dict)
+    specs: list[tuple[dict, str, str]] = field(default_factory=list)
+
+
+def _load_parts(nodes: list[tuple[dict, str | None]], folder: Path, where: str) -> _Parts:
+    """Each node's mesh (``none_motion.obj`` at the root, ``<dof_name>.obj`` below) as a link
+    placed at the node's ``center``."""
+    parts = _Parts()
+    for node, parent in nodes:
+        name, kind = node["dof_name"], MOTION_TYPES[node["motion_type"]]
+        mesh_name = STATIC_MESH if parent is None else f"{name}.obj"
+        if not isinstance(name, str):
+            raise DataFormatError(f"{where}: expected a string dof_name, got {name!r}")
+        mesh = load_mesh_file(path_inside(folder / MESH_FOLDER, mesh_name, where), where)
+        centre = np.zeros(3) if parent is None else _vector(node, "center", where)
+        parts.rest_verts[name] = np.asarray(mesh.vertices, dtype=np.float64)
+        mesh.vertices = mesh.vertices - centre  # link frame: at the centre, mesh axes
+        parts.links[name] = Link(name=name, mesh=mesh)
+        parts.centres[name] = centre
+        parts.parent_of[name] = parent
+        if parent is not None:
+            parts.specs.append((node, parent, kind))
+    return parts
+
+
 def _build(instance_folder: Path, category: str | None) -> ArticulatedObject:
     folder = Path(instance_folder)
     motion_path = folder / MOTION_FILE
@@ -197,32 +238,16 @@ def _build(instance_folder: Path, category: str | None) -> ArticulatedObject:
     where = f"object {object_id!r} file {motion_path}"
     to_object = shapenet_to_object_rotation()
 
-    parent_of: dict[str, str | None] = {}
-    centres: dict[str, np.ndarray] = {}
-    rest_verts: dict[str, np.ndarray] = {}
-    links: dict[str, Link] = {}
-    specs = []  # (node, parent link, kind)
-    for node, parent in nodes:
-        name, kind = node["dof_name"], MOTION_TYPES[node["motion_type"]]
-        mesh_name = STATIC_MESH if parent is None else f"{name}.obj"
-        if not isinstance(name, str):
-            raise DataFormatError(f"{where}: expected a string dof_name, got {name!r}")
-        mesh = load_mesh_file(path_inside(folder / MESH_FOLDER, mesh_name, where), where)
-        centre = np.zeros(3) if parent is None else _vector(node, "center", where)
-        rest_verts[name] = np.asarray(mesh.vertices, dtype=np.float64)
-        mesh.vertices = mesh.vertices - centre  # link frame: at the centre, mesh axes
-        links[name] = Link(name=name, mesh=mesh)
-        centres[name] = centre
-        parent_of[name] = parent
-        if parent is not None:
-            specs.append((node, parent, kind))
+    parts = _load_parts(nodes, folder, where)
+    links, centres, rest_verts, parent_of = (parts.links, parts.centres, parts.rest_verts,
+                                             parts.parent_of)
 
     joints: list[Joint] = []
     warnings_: list[str] = []
     open_rules: dict[str, str] = {}
     revolute_deg = REVOLUTE_RANGE_DEG.get(category, REVOLUTE_RANGE_DEG["default"])
     fraction = PRISMATIC_FRACTION.get(category, PRISMATIC_FRACTION["default"])
-    for node, parent, kind in specs:
+    for node, parent, kind in parts.specs:
         name = node["dof_name"]
         origin = make_transform(translation=centres[name] - centres[parent])
         direction = _vector(node, "direction", where)
@@ -313,25 +338,7 @@ def index_shape2motion(root: Path | str, categories: list[str] | None = None) ->
     for folder in find_object_folders(root, MOTION_FILE):
         if wanted is not None and category_from_folder(folder.parent.name) not in wanted:
             continue
-        try:
-            obj = _build(folder, None)
-        except CartbenchError as exc:
-            index.skipped.append((str(folder), str(exc)))
-            continue
-        except Exception as exc:  # an unexpected failure in one object must not stop the rest
-            index.skipped.append((str(folder), f"{type(exc).__name__}: {exc}"))
-            continue
-        commandable = obj.commandable_joints
-        index.entries.append(
-            IndexEntry(
-                object_id=obj.object_id,
-                category=obj.category,
-                source=SOURCE,
-                path=str(folder),
-                num_revolute=sum(1 for j in commandable if j.type == "revolute"),
-                num_prismatic=sum(1 for j in commandable if j.type == "prismatic"),
-                in_benchmark=obj.metadata["in_benchmark"],
-                num_warnings=len(obj.metadata["warnings"]),
-            )
-        )
+        obj = index.build_or_skip(folder, lambda f=folder: _build(f, None))
+        if obj is not None:
+            index.entries.append(IndexEntry.of(obj, folder))
     return index

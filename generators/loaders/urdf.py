@@ -151,47 +151,10 @@ def _parse_joint(element: ET.Element, links: dict[str, Link], where: str) -> Joi
     if not name:
         raise DataFormatError(f"{where}: a <joint> has no name")
     jwhere = f"{where} joint {name!r}"
-    jtype = element.get("type")
-    if jtype in UNSUPPORTED_JOINTS:
-        raise DataFormatError(
-            f"{jwhere}: joint type {jtype!r} is not supported ({UNSUPPORTED_JOINTS[jtype]}); "
-            f"expected one of {SUPPORTED_JOINTS}"
-        )
-    if jtype not in SUPPORTED_JOINTS:
-        raise DataFormatError(
-            f"{jwhere}: unknown joint type {jtype!r}; expected one of {SUPPORTED_JOINTS}"
-        )
-    ends = {}
-    for tag in ("parent", "child"):
-        node = element.find(tag)
-        link = node.get("link") if node is not None else None
-        if not link:
-            raise DataFormatError(f"{jwhere}: expected <{tag} link=...>, got none")
-        if link not in links:
-            raise DataFormatError(f"{jwhere}: {tag} link {link!r} is not defined in the file")
-        ends[tag] = link
-    axis = np.array([1.0, 0.0, 0.0])
-    if jtype != "fixed":
-        axis_node = element.find("axis")
-        if axis_node is not None:
-            axis = _floats(axis_node.get("xyz"), 3, (1.0, 0.0, 0.0), f"{jwhere} <axis xyz>")
-        norm = float(np.linalg.norm(axis))
-        if norm < 1e-12:
-            raise DataFormatError(f"{jwhere}: expected a non-zero <axis>, got norm {norm}")
-        axis = axis / norm
-    lower = upper = 0.0
-    if jtype in ("revolute", "prismatic"):
-        limit = element.find("limit")
-        if limit is None:
-            raise DataFormatError(
-                f"{jwhere}: a {jtype} joint needs a <limit lower= upper=>, got none"
-            )
-        lower = float(_floats(limit.get("lower"), 1, (0.0,), f"{jwhere} <limit lower>")[0])
-        upper = float(_floats(limit.get("upper"), 1, (0.0,), f"{jwhere} <limit upper>")[0])
-        if upper < lower:
-            raise DataFormatError(
-                f"{jwhere}: expected <limit> lower <= upper, got [{lower}, {upper}]"
-            )
+    jtype = _joint_type(element, jwhere)
+    ends = {tag: _joint_end(element, tag, links, jwhere) for tag in ("parent", "child")}
+    axis = _joint_axis(element, jwhere) if jtype != "fixed" else np.array([1.0, 0.0, 0.0])
+    lower, upper = _joint_limits(element, jtype, jwhere)
     return Joint(
         name=name,
         type=jtype,
@@ -202,6 +165,59 @@ def _parse_joint(element: ET.Element, links: dict[str, Link], where: str) -> Joi
         lower=lower,
         upper=upper,
     )
+
+
+def _joint_type(element: ET.Element, jwhere: str) -> str:
+    """The joint's ``type``, one of :data:`SUPPORTED_JOINTS`."""
+    jtype = element.get("type")
+    if jtype in UNSUPPORTED_JOINTS:
+        raise DataFormatError(
+            f"{jwhere}: joint type {jtype!r} is not supported ({UNSUPPORTED_JOINTS[jtype]}); "
+            f"expected one of {SUPPORTED_JOINTS}"
+        )
+    if jtype not in SUPPORTED_JOINTS:
+        raise DataFormatError(
+            f"{jwhere}: unknown joint type {jtype!r}; expected one of {SUPPORTED_JOINTS}"
+        )
+    return jtype
+
+
+def _joint_end(element: ET.Element, tag: str, links: dict[str, Link], jwhere: str) -> str:
+    """The link named by the joint's ``<parent>`` or ``<child>`` (``tag``), defined in the file."""
+    node = element.find(tag)
+    link = node.get("link") if node is not None else None
+    if not link:
+        raise DataFormatError(f"{jwhere}: expected <{tag} link=...>, got none")
+    if link not in links:
+        raise DataFormatError(f"{jwhere}: {tag} link {link!r} is not defined in the file")
+    return link
+
+
+def _joint_axis(element: ET.Element, jwhere: str) -> np.ndarray:
+    """The unit ``<axis xyz>`` of a moving joint (URDF default +x)."""
+    axis = np.array([1.0, 0.0, 0.0])
+    axis_node = element.find("axis")
+    if axis_node is not None:
+        axis = _floats(axis_node.get("xyz"), 3, (1.0, 0.0, 0.0), f"{jwhere} <axis xyz>")
+    norm = float(np.linalg.norm(axis))
+    if norm < 1e-12:
+        raise DataFormatError(f"{jwhere}: expected a non-zero <axis>, got norm {norm}")
+    return axis / norm
+
+
+def _joint_limits(element: ET.Element, jtype: str, jwhere: str) -> tuple[float, float]:
+    """``<limit lower upper>`` of a revolute (rad) or prismatic (source units) joint; 0, 0
+    for the other types."""
+    if jtype not in ("revolute", "prismatic"):
+        return 0.0, 0.0
+    limit = element.find("limit")
+    if limit is None:
+        raise DataFormatError(f"{jwhere}: a {jtype} joint needs a <limit lower= upper=>, got none")
+    lower = float(_floats(limit.get("lower"), 1, (0.0,), f"{jwhere} <limit lower>")[0])
+    upper = float(_floats(limit.get("upper"), 1, (0.0,), f"{jwhere} <limit upper>")[0])
+    if upper < lower:
+        raise DataFormatError(f"{jwhere}: expected <limit> lower <= upper, got [{lower}, {upper}]")
+    return lower, upper
 
 
 def parse_urdf(

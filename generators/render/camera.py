@@ -147,6 +147,10 @@ class CameraSettings:
         return cls(**kwargs)
 
 
+_EYE3 = np.eye(3)
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
 def _check_pose(pose, where: str) -> np.ndarray:
     try:
         t = np.array(pose, dtype=np.float64)
@@ -155,8 +159,11 @@ def _check_pose(pose, where: str) -> np.ndarray:
     if t.shape != (4, 4) or not np.all(np.isfinite(t)):
         raise CartbenchError(f"{where}: expected a finite 4x4 matrix, got shape {t.shape}")
     r = t[:3, :3]
-    err = float(np.abs(r.T @ r - np.eye(3)).max())
-    if err > 1e-6 or np.linalg.det(r) < 0 or not np.allclose(t[3], [0, 0, 0, 1]):
+    err = float(np.abs(r.T @ r - _EYE3).max())
+    # The last-row test is np.allclose's (rtol 1e-5, atol 1e-8) written out: it runs per link
+    # per render, where allclose's own overhead showed in profiles.
+    last_row_ok = bool(np.all(np.abs(t[3] - _LAST_ROW) <= 1e-8 + 1e-5 * _LAST_ROW))
+    if err > 1e-6 or np.linalg.det(r) < 0 or not last_row_ok:
         raise CartbenchError(
             f"{where}: expected a rigid transform (orthonormal rotation, det +1, last row "
             f"0 0 0 1), got orthonormality error {err:.2e}, det {np.linalg.det(r):.4f}, "
@@ -299,9 +306,12 @@ class Camera:
         """(M, 3) ray directions of pixels (object frame), scaled so camera-z = 1."""
         rows = np.asarray(rows, dtype=np.float64)
         cols = np.asarray(cols, dtype=np.float64)
-        d = np.stack(
-            [(cols - self.cx) / self.fx, (rows - self.cy) / self.fy, np.ones_like(cols)], axis=-1
-        )
+        d = np.empty(np.broadcast_shapes(rows.shape, cols.shape) + (3,))
+        np.subtract(cols, self.cx, out=d[..., 0])
+        d[..., 0] /= self.fx
+        np.subtract(rows, self.cy, out=d[..., 1])
+        d[..., 1] /= self.fy
+        d[..., 2] = 1.0
         return d @ self.pose[:3, :3].T
 
     def backproject(self, rows: np.ndarray, cols: np.ndarray, z: np.ndarray) -> np.ndarray:

@@ -194,12 +194,14 @@ class PybulletScene(ObjectScene):
             renderer=p.ER_TINY_RENDERER,
             physicsClientId=self._client,
         )
-        seg = np.asarray(seg, dtype=np.int64).reshape(h, w)
-        rows, cols = np.nonzero(seg >= 0)
-        d = np.asarray(depth, dtype=np.float64).reshape(h, w)[rows, cols]
+        # Flat row-major pixel indices of the foreground; only those pixels are converted.
+        seg = np.asarray(seg).reshape(-1)
+        flat = np.flatnonzero(seg >= 0)
+        rows, cols = np.divmod(flat, w)
+        d = np.asarray(depth).reshape(-1)[flat].astype(np.float64)
         n, f = camera.near, camera.far
         z = f * n / (f - (f - n) * d)
-        link_index = self._uid_to_link[seg[rows, cols]]
+        link_index = self._uid_to_link[seg[flat]]
         points = camera.backproject(rows, cols, z)
         return np.stack([rows, cols], axis=1), points, link_index
 

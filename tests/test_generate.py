@@ -13,7 +13,8 @@ import trimesh
 from small_configs import SMALL_CLOUDS, small_config
 
 from cartbench.data import open_split
-from cartbench.errors import CartbenchError
+from cartbench.data.check import check_split
+from cartbench.errors import CartbenchError, DataFormatError
 from generators.articulation import make_transform, rotation_about_axis
 from generators.config import GeneratorConfig
 from generators.loaders import load_object
@@ -296,3 +297,18 @@ def test_full_disk_leaves_nothing_that_reads_complete(tmp_path, monkeypatch):
         generate(tiny_config(categories=("laptop",)), tmp_path / "o", progress=False)
     assert not list((tmp_path / "o").rglob("*.h5"))
     assert not list((tmp_path / "o").rglob(".*partial*"))
+
+
+@pytest.mark.parametrize(
+    "field,index,value",
+    [("after_points", (1, 2, 0), np.nan), ("after_point_part", (0, 0), 7)],
+)
+def test_the_data_check_covers_the_after_view(generated, tmp_path, field, index, value):
+    out, _ = generated
+    bad = tmp_path / "test.h5"
+    shutil.copy(out / "test.h5", bad)
+    with h5py.File(bad, "a") as f:
+        assert f.attrs["has_after"]
+        f[f"samples/{field}"][index] = value
+    with open_split(bad) as split, pytest.raises(DataFormatError, match=f"samples/{field}"):
+        check_split(split)

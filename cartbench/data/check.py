@@ -7,8 +7,11 @@ first problem: duplicate ids, row bookkeeping (``command_start`` / ``command_cou
 outside ``0..N-1``, non-finite clouds; with labels, joint types outside 0/1, part ids outside
 ``1..MAX_PART_ID``, per-point part ids that are not the sample's parts, a command point off its
 commanded part, non-unit or non-finite axes, non-finite pivots of revolute parts and motions.
-``cartbench validate``, ``evaluate`` and ``leaderboard init`` run it on the data side, so
-nothing is scored from a data file it refuses.
+``cartbench validate`` and ``leaderboard init`` run it on the data side. ``cartbench evaluate``
+runs :func:`check_tables` (every check that reads no per-point array) and then the per-point
+checks of :class:`PointChecks` on each block of ``points`` and ``point_part`` it scores, so each
+array is read once and nothing is scored from a block it refuses; the after-view arrays, which
+no score reads, are checked by ``validate``.
 """
 
 from __future__ import annotations
@@ -72,13 +75,27 @@ def _unit_axes(split: SplitFile, field: str, axis: np.ndarray, row_of: np.ndarra
 
 def check_split(split: SplitFile) -> None:
     """Raise :class:`DataFormatError` at the first problem of ``split`` (see the module doc)."""
+    points = check_tables(split)
+    for a in range(0, len(split), BLOCK_ROWS):
+        rows = np.s_[a : a + BLOCK_ROWS]
+        for name in points.clouds:
+            points.check_cloud(name, a, split.array(name, rows))
+        for name in points.label_arrays:
+            points.check_point_part(name, a, split.array(name, rows))
+
+
+def check_tables(split: SplitFile) -> PointChecks:
+    """Every check of :func:`check_split` that reads no per-point array; the per-point checks,
+    to run on blocks of rows that the caller reads anyway (``cartbench evaluate`` checks each
+    block it scores)."""
     _check_ids(split)
     samples = split.table("samples")
     commands = split.table("commands")
     csrow, pidx = _check_commands(split, samples, commands)
-    _check_clouds(split)
+    part_keys = cpid = None
     if split.has_labels:
-        _check_labels(split, samples, commands, csrow, pidx)
+        part_keys, cpid = _check_labels(split, samples, commands, csrow)
+    return PointChecks(split, csrow, pidx, part_keys, cpid)
 
 
 def _check_ids(split: SplitFile) -> None:
@@ -124,27 +141,10 @@ def _check_commands(split: SplitFile, samples: dict, commands: dict) -> tuple[np
     return csrow, pidx
 
 
-def _check_clouds(split: SplitFile) -> None:
-    """Input clouds (and after-clouds), in blocks: finite, within MAX_POINT_D of the origin."""
-    clouds = ["points"] + (["after_points"] if split.info.has_after else [])
-    for a in range(0, len(split), BLOCK_ROWS):
-        for name in clouds:
-            block = np.asarray(split.array(name, np.s_[a : a + BLOCK_ROWS]), np.float64)
-            bad = ~np.isfinite(block).all(axis=(1, 2))
-            far = ~bad & (np.abs(np.where(np.isfinite(block), block, 0)).max(axis=(1, 2),
-                                                                          initial=0) > MAX_POINT_D)
-            if bad.any():
-                _fail(split, f"samples/{name}", "expected finite coordinates, got NaN/inf",
-                      a + int(np.flatnonzero(bad)[0]))
-            if far.any():
-                _fail(split, f"samples/{name}", f"expected coordinates within {MAX_POINT_D:g} D "
-                      "of the origin", a + int(np.flatnonzero(far)[0]))
-
-
-def _check_labels(split: SplitFile, samples, commands, csrow: np.ndarray,
-                  pidx: np.ndarray) -> None:
+def _check_labels(split: SplitFile, samples, commands,
+                  csrow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Labels: part rows tile, joints of parts and commands, parts once and finite, commands on
-    known parts, per-point part ids."""
+    known parts; the sorted part keys and the commands' part ids."""
     parts = split.table("parts")
     pstart = np.asarray(samples["part_start"], np.int64)
     pcount = np.asarray(samples["part_count"], np.int64)
@@ -164,7 +164,7 @@ def _check_labels(split: SplitFile, samples, commands, csrow: np.ndarray,
     if len(bad):
         _fail(split, "commands/part_id", f"expected a part of the sample's parts/ rows, got "
               f"{cpid[bad[0]]}", int(csrow[bad[0]]))
-    _check_point_labels(split, part_keys, csrow, pidx, cpid)
+    return part_keys, cpid
 
 
 def _check_joints(split: SplitFile, table: str, tab: dict, row_of: np.ndarray) -> None:
@@ -206,28 +206,54 @@ def _check_parts(split: SplitFile, parts: dict, psrow: np.ndarray) -> np.ndarray
     return uniq
 
 
-def _check_point_labels(split: SplitFile, part_keys: np.ndarray, csrow: np.ndarray,
-                        pidx: np.ndarray, cpid: np.ndarray) -> None:
-    """Per-point part ids, in blocks: 0 or one of the sample's parts; each command point on its
-    commanded part."""
-    S = len(split)
-    lists = ["point_part"] + (["after_point_part"] if split.info.has_after else [])
-    for a in range(0, S, BLOCK_ROWS):
-        b = min(S, a + BLOCK_ROWS)
-        for name in lists:
-            lab = np.asarray(split.array(name, np.s_[a:b]), np.int64)
-            rows = np.arange(a, b)[:, None]
-            ok = (lab == 0) | np.isin(rows * (MAX_PART_ID + 1) + lab, part_keys)
-            ok &= (lab >= 0) & (lab <= MAX_PART_ID)
-            if not ok.all():
-                r, i = np.argwhere(~ok)[0]
-                _fail(split, f"samples/{name}", f"expected 0 (static) or one of the sample's "
-                      f"part ids at point {i}, got {lab[r, i]}", a + int(r))
-            if name == "point_part":
-                sel = np.flatnonzero((csrow >= a) & (csrow < b))
-                on = lab[csrow[sel] - a, pidx[sel]]
-                off = np.flatnonzero(on != cpid[sel])
-                if len(off):
-                    c = int(sel[off[0]])
-                    _fail(split, "commands/point_index", f"expected a point of the commanded part "
-                          f"{cpid[c]}, got point {pidx[c]} of part {on[off[0]]}", int(csrow[c]))
+class PointChecks:
+    """The per-point checks of a split whose tables passed :func:`check_tables`, one block of
+    sample rows at a time: ``clouds`` are the per-point coordinate arrays, ``label_arrays`` the
+    per-point part-id arrays (none in a public file)."""
+
+    def __init__(self, split: SplitFile, csrow: np.ndarray, pidx: np.ndarray,
+                 part_keys: np.ndarray | None, cpid: np.ndarray | None) -> None:
+        after = split.info.has_after
+        self.split = split
+        self.clouds = ("points", "after_points") if after else ("points",)
+        self.label_arrays: tuple[str, ...] = ()
+        if part_keys is not None:
+            self.label_arrays = ("point_part", "after_point_part") if after else ("point_part",)
+        self._csrow, self._pidx, self._part_keys, self._cpid = csrow, pidx, part_keys, cpid
+
+    def check_cloud(self, name: str, a: int, block: np.ndarray) -> None:
+        """Sample rows ``a..`` of cloud ``name`` (S, N, 3): finite, within MAX_POINT_D of the
+        origin."""
+        finite = np.isfinite(block)
+        bad = ~finite.all(axis=(1, 2))
+        far = ~bad & (np.abs(np.where(finite, block, 0)).max(axis=(1, 2), initial=0)
+                      > MAX_POINT_D)
+        if bad.any():
+            _fail(self.split, f"samples/{name}", "expected finite coordinates, got NaN/inf",
+                  a + int(np.flatnonzero(bad)[0]))
+        if far.any():
+            _fail(self.split, f"samples/{name}", f"expected coordinates within {MAX_POINT_D:g} D "
+                  "of the origin", a + int(np.flatnonzero(far)[0]))
+
+    def check_point_part(self, name: str, a: int, block: np.ndarray) -> None:
+        """Sample rows ``a..`` of per-point part ids ``name`` (S, N): 0 or one of the sample's
+        parts; for ``point_part``, each command point on its commanded part."""
+        split, csrow, pidx, cpid = self.split, self._csrow, self._pidx, self._cpid
+        lab = np.asarray(block, np.int64)
+        b = a + len(lab)
+        rows = np.arange(a, b)[:, None]
+        ok = (lab == 0) | np.isin(rows * (MAX_PART_ID + 1) + lab, self._part_keys)
+        ok &= (lab >= 0) & (lab <= MAX_PART_ID)
+        if not ok.all():
+            r, i = np.argwhere(~ok)[0]
+            _fail(split, f"samples/{name}", f"expected 0 (static) or one of the sample's "
+                  f"part ids at point {i}, got {lab[r, i]}", a + int(r))
+        if name != "point_part":
+            return
+        sel = np.flatnonzero((csrow >= a) & (csrow < b))
+        on = lab[csrow[sel] - a, pidx[sel]]
+        off = np.flatnonzero(on != cpid[sel])
+        if len(off):
+            c = int(sel[off[0]])
+            _fail(split, "commands/point_index", f"expected a point of the commanded part "
+                  f"{cpid[c]}, got point {pidx[c]} of part {on[off[0]]}", int(csrow[c]))

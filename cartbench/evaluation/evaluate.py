@@ -20,7 +20,7 @@ import numpy as np
 
 from cartbench import __version__
 from cartbench.data import JOINT_TYPE_NAMES, open_split
-from cartbench.data.check import check_split
+from cartbench.data.check import check_tables
 from cartbench.errors import CartbenchError
 from cartbench.evaluation.loading import align, iter_batches, require_labels
 from cartbench.metrics.batch import BatchScores, dataset_ap, score_batch
@@ -94,7 +94,7 @@ def evaluate(
     """Score ``pred_path`` against ``data_path`` (a ``full`` or ``private`` file)."""
     with open_split(data_path) as data:
         require_labels(data)
-        check_split(data)
+        point_checks = check_tables(data)
         samples_tab = data.table("samples")
         inputs = DataInputs(
             data.sample_ids,
@@ -110,6 +110,8 @@ def evaluate(
             alignment = align(data, pred)
             cmd_parts, smp_parts, inst_parts = [], [], []
             for a, _b, _ca, _cb, truth, batch in iter_batches(data, pred, alignment, chunk):
+                point_checks.check_cloud("points", a, truth.points)
+                point_checks.check_point_part("point_part", a, truth.point_part)
                 sc = score_batch(truth, batch, chunk=chunk)
                 cmd_parts.append(sc.command)
                 sample = dict(sc.sample)

@@ -2,14 +2,16 @@
 
 :class:`LearnedMethod` is the base of the trainable baselines (State Difference, Associated
 Points, ANCSH*, Ditto*): it resolves the ``recipe`` setting against the class's ``recipes``
-table into ``self.cfg``, seeds torch and its thread count before a fit, draws a stage's batches
+table into ``self.cfg``, builds its networks from the recipe's seed (:meth:`seeded_init`),
+seeds torch and its thread count before a fit, draws a stage's batches
 from its own seeded stream, and writes and reads the checkpoint folder (``weights.pt`` and
 ``extra.json`` with the resolved config, K and the training log).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -57,6 +59,15 @@ class LearnedMethod(Predictor, abstract=True):
         self.train_log: dict = {}
 
     # ---- learning -------------------------------------------------------------------------
+    @contextmanager
+    def seeded_init(self) -> Iterator[None]:
+        """Build networks inside this block: their initial weights come from the recipe's
+        seed, not from torch's per-process random start, and torch's global random state is
+        left as it was."""
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(int(self.cfg["seed"]))
+            yield
+
     def seed_training(self) -> None:
         """The recipe's torch thread count and seed, set before a fit."""
         set_threads(self.cfg["num_threads"])

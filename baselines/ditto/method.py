@@ -53,8 +53,9 @@ class DittoMethod(LearnedMethod):
 
     def __init__(self, config: dict | None = None) -> None:
         super().__init__(config)
-        self.net = DittoNet(cart_recipe(self.cfg["arch"]).artnet,
-                            int(self.cfg["attention_points"]))
+        with self.seeded_init():
+            self.net = DittoNet(cart_recipe(self.cfg["arch"]).artnet,
+                                int(self.cfg["attention_points"]))
 
     def fit(self, train_path: Path, val_path: Path | None, run) -> None:
         self.seed_training()

@@ -68,7 +68,8 @@ class SegNetMethod(LearnedMethod, abstract=True):
         cart = cart_recipe(self.cfg["arch"])
         self.cluster = cart.cluster
         self.artcfg = cart.artnet
-        self.segnet = SegNet(cart.segnet)
+        with self.seeded_init():
+            self.segnet = SegNet(cart.segnet)
 
     def train_or_share_segnet(self, data: TrainData, run) -> dict:
         """Stage 1 (Seg-Net, steps 0..seg_steps) unless resumed past it or ``segnet_from`` is
@@ -123,7 +124,8 @@ class StateDifferenceMethod(SegNetMethod):
 
     def __init__(self, config: dict | None = None) -> None:
         super().__init__(config)
-        self.heads = PartHeads(self.artcfg)
+        with self.seeded_init():
+            self.heads = PartHeads(self.artcfg)
 
     # ---- learning -------------------------------------------------------------------------
     def fit(self, train_path: Path, val_path: Path | None, run) -> None:

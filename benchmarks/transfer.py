@@ -21,7 +21,9 @@ Steps, each resumable (a rerun reuses finished data, training, predictions):
 5. the table (printed, and written to ``transfer.md`` and ``transfer.json`` in the real data
    set's folder): the Avg columns of the paper's Tables 1-2 on the built-in test split and on
    the real objects, with their ratio (real / built-in) and, for mAP, their difference in
-   points.
+   points; then one row per real object (samples, commands, joint type accuracy %, axis
+   direction deg, axis position D, revolute motion deg, prismatic motion D, mAP %), so that
+   a miss can be traced to the objects it comes from.
 
 Objects are selected by id (the folder name): ``--exclude`` drops them, ``--only`` keeps just
 them; each takes ids or ``@FILE`` (one id per line, ``#`` comments).
@@ -195,18 +197,24 @@ def real_folder(settings: TransferSettings) -> str:
 
 
 def score(settings: TransferSettings, root: Path, files: dict[str, str],
-          checkpoint: Path | None) -> dict:
-    """Predict the public test file of the data set in ``root``, score it; returns the report."""
+          checkpoint: Path | None) -> tuple[dict, dict]:
+    """Predict the public test file of the data set in ``root`` and score it; returns the report
+    and the per-object table (``cartbench.evaluation.tables.by_object``)."""
+    from cartbench.data import open_split
     from cartbench.evaluation import build_report, evaluate, write_json
+    from cartbench.evaluation.tables import by_object
     from cartbench.harness import predict
 
     pred = root / "predictions" / f"{settings.method}.h5"
     r = predict(settings.method, files["test_public"], pred, checkpoint=checkpoint,
                 device=settings.device, progress=settings.progress)
     settings.say(f"[{root.name}] {r.num_samples} samples predicted in {r.seconds:.1f} s")
-    report = build_report(evaluate(pred, files["test_private"]))
+    result = evaluate(pred, files["test_private"])
+    report = build_report(result)
     write_json(report, root / "reports" / f"{settings.method}.json")
-    return report
+    with open_split(files["test_private"]) as data:
+        objects = by_object(result, data.table("samples")["object_id"])
+    return report, objects
 
 
 def summary(report: dict) -> dict[str, float | None]:
@@ -241,6 +249,7 @@ def markdown(method: str, rows: dict[str, dict], samples: dict[str, int]) -> str
 
 def run_transfer(settings: TransferSettings) -> dict:
     """Generate both test splits, train (or load) and score; returns the table as a dict."""
+    from cartbench.evaluation.tables import render_by_object
     from generators.pipeline import generate
 
     if settings.checkpoint is not None and not settings.checkpoint.exists():
@@ -263,16 +272,20 @@ def run_transfer(settings: TransferSettings) -> dict:
     files["real"] = generate(real, folders["real"] / "data", workers=settings.workers,
                              progress=settings.progress).files
     checkpoint = trained_checkpoint(settings, files["builtin"])
-    reports = {name: score(settings, folders[name], files[name], checkpoint) for name in SETS}
+    scored = {name: score(settings, folders[name], files[name], checkpoint) for name in SETS}
+    reports = {name: rep for name, (rep, _) in scored.items()}
     rows = {name: summary(rep) for name, rep in reports.items()}
     samples = {name: int(rep["data"]["num_samples"]) for name, rep in reports.items()}
-    table = markdown(settings.method, rows, samples)
+    objects = scored["real"][1]
+    table = (markdown(settings.method, rows, samples) + "\nPer real object (lengths in D):\n\n"
+             + render_by_object(objects))
     result = {"method": settings.method, "preset": settings.preset, "track": settings.track,
               "recipe": settings.recipe, "checkpoint": None if checkpoint is None else
               str(checkpoint), "real_root": str(settings.real_root),
               "real_folder": str(folders["real"]),
               "real_objects": sorted(e.object_id for e in entries),
-              "real_categories": list(real.categories), "samples": samples, "rows": rows}
+              "real_categories": list(real.categories), "samples": samples, "rows": rows,
+              "real_by_object": objects["objects"]}
     (folders["real"] / "transfer.md").write_text(table, encoding="utf-8")
     (folders["real"] / "transfer.json").write_text(json.dumps(result, indent=1) + "\n",
                                                    encoding="utf-8")

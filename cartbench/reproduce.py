@@ -216,6 +216,22 @@ def render_tables(results: dict[str, object]) -> str:
     return "\n".join([*blocks, summary_table(infos)]) + "\n"
 
 
+def write_by_object(root: Path, data_path: str | Path, results: dict[str, object]) -> Path:
+    """Each method's per-object table (:func:`cartbench.evaluation.tables.by_object`) of the
+    data set in ``root`` into ``root/by_object.md``; ``data_path`` is its labelled test file."""
+    from cartbench.data import open_split
+    from cartbench.evaluation.tables import by_object, render_by_object
+
+    with open_split(data_path) as data:
+        objects = data.table("samples")["object_id"]
+    blocks = ["# Per source object (lengths in D = rest bounding-box diagonal)\n"]
+    for name, res in results.items():
+        blocks.append(f"## {name}\n\n{render_by_object(by_object(res, objects))}")
+    path = root / "by_object.md"
+    path.write_text("\n".join(blocks), encoding="utf-8")
+    return path
+
+
 def write_paper_layout(out: Path, reports: dict[str, dict[str, dict]]) -> str:
     """The paper's layout of every finished data set's reports into ``out``; returns the text."""
     import json
@@ -277,6 +293,8 @@ def reproduce(out_dir: str | Path, *, preset: str = "default", recipe: str = "de
         (root / "tables.txt").write_text(text)
         say(text)
         say(f"[{ds.name}] tables in {root / 'tables.txt'}, reports in {root / 'reports'}")
+        if ds.real_root:
+            say(f"[{ds.name}] per object: {write_by_object(root, files['test_private'], results)}")
         done[ds.name] = results
         reports[ds.name] = {name: _read_report(root / "reports" / f"{name}.json")
                             for name in ds.methods}

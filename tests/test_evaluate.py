@@ -119,3 +119,37 @@ def test_refusals(case, tmp_path, capsys):
         evaluate(pred, other)
     assert main(["evaluate", str(pred), "--data", str(public)]) == 2
     assert "expected a data file with labels" in capsys.readouterr().err
+
+
+def test_by_object_means_over_each_objects_rows(case):
+    _, _, _, res = case
+    smp, cmd = res.samples, res.commands
+    # the first sample of each category is object "a", the others "b"
+    first = ~smp["category"].duplicated()
+    objects = np.where(first, "a", "b")
+    table = tb.by_object(res, objects)
+    rows = {(r["category"], r["object_id"]): r for r in table["objects"]}
+    assert list(rows) == sorted(rows) and len(rows) == 2 * smp["category"].nunique()
+    of_sample = dict(zip(smp["sample_id"], objects, strict=True))
+    cmd = cmd.assign(obj=cmd["sample_id"].map(of_sample))
+    for (cat, obj), row in rows.items():
+        mine = smp[(smp["category"] == cat) & (objects == obj)]
+        assert row["samples"] == len(mine)
+        assert row["mAP_pct"] == pytest.approx(100 * mine["shape_ap"].mean())
+        c = cmd[(cmd["category"] == cat) & (cmd["obj"] == obj)]
+        assert row["commands"] == len(c)
+        assert row["axis_direction_deg"] == pytest.approx(c["axis_deg"].mean())
+        assert row["joint_type_accuracy_pct"] == pytest.approx(100 * c["type_correct"].mean())
+        rev, pri = c[c["joint_type"] == "revolute"], c[c["joint_type"] == "prismatic"]
+        for key, part, field in (("motion_revolute_deg", rev, "motion_error"),
+                                 ("axis_position_D", rev, "position_D"),
+                                 ("motion_prismatic_D", pri, "motion_error")):
+            if len(part):
+                assert row[key] == pytest.approx(part[field].mean())
+            else:
+                assert row[key] is None
+    text = tb.render_by_object(table)
+    assert "| category | object | samples |" in text and "mAP (%)" in text
+    assert len(text.splitlines()) == 2 + len(rows)
+    with pytest.raises(ValueError, match="one object id per sample row"):
+        tb.by_object(res, objects[:-1])

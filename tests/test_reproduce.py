@@ -20,6 +20,7 @@ from cartbench.reproduce import (
     train_missing,
     transfer_config,
     write_beyond_paper,
+    write_by_object,
 )
 
 
@@ -149,3 +150,8 @@ def test_transfer_split_takes_every_object_and_scores_trained_runs(tiny_split, t
     assert set(results) == {"cart-no-ttsa"}
     assert (tmp_path / "transfer" / "reports" / "cart-no-ttsa.json").is_file()
     assert not (tmp_path / "transfer" / "runs").exists()  # read the tables12 runs, trained none
+    text = write_by_object(tmp_path / "transfer", real["test_private"], results).read_text()
+    assert "## cart-no-ttsa" in text
+    rows = [line for line in text.splitlines() if line.startswith(("| cabinet |", "| storage |"))]
+    assert {line.split(" | ")[1] for line in rows} == {str(i) for i in ids}
+    assert sum(int(line.split(" | ")[2]) for line in rows) == 12

@@ -84,6 +84,11 @@ def test_trains_scores_both_splits_and_leaves_the_excluded_out(real_root, tmp_pa
     table = (folders["real"] / "transfer.md").read_text()
     assert "| axis direction (deg) |" in table and "real / built-in" in table
     assert f"{result['rows']['real']['mAP_pct']:.1f}" in table
+    by_object = result["real_by_object"]
+    assert {r["object_id"] for r in by_object} == ids
+    assert sum(r["samples"] for r in by_object) == 2 and "Per real object" in table
+    for r in by_object:
+        assert f"| {r['category']} | {r['object_id']} | {r['samples']} |" in table
     # The hard links are the fixture's files, not copies.
     linked = folders["real"] / "objects" / "7001" / "mobility.urdf"
     assert linked.stat().st_ino == (real_root / "7001" / "mobility.urdf").stat().st_ino

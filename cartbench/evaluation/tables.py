@@ -179,6 +179,63 @@ def by_state_node(result: EvaluationResult) -> dict:
     return {"K": K, "rows": rows}
 
 
+#: Per-object rows: key -> (label with unit, joint types, command column, scale); mAP apart.
+BY_OBJECT_ROWS: dict[str, tuple[str, tuple[str, ...], str, float]] = {
+    "joint_type_accuracy_pct": ("joint type acc. (%)", ("revolute", "prismatic"),
+                                "type_correct", 100.0),
+    "axis_direction_deg": ("axis direction (deg)", ("revolute", "prismatic"), "axis_deg", 1.0),
+    "axis_position_D": ("axis position (D)", ("revolute",), "position_D", 1.0),
+    "motion_revolute_deg": ("motion revolute (deg)", ("revolute",), "motion_error", 1.0),
+    "motion_prismatic_D": ("motion prismatic (D)", ("prismatic",), "motion_error", 1.0),
+}
+
+
+def by_object(result: EvaluationResult, object_ids) -> dict:
+    """Per source object: samples, commands, the :data:`BY_OBJECT_ROWS` means over its commands
+    (joint types pooled where both apply) and mAP (%, mean per-shape AP over its samples).
+
+    ``object_ids``: one id per sample row, in the data file's order (its ``samples/object_id``
+    column). Returns ``{"objects": [{"category", "object_id", "samples", "commands", key: value
+    or None, "mAP_pct"}, ...]}`` sorted by category, then id.
+    """
+    smp, cmd = result.sample_rows, result.command_rows
+    objects = np.asarray([str(o) for o in object_ids], dtype=object)
+    if len(objects) != result.num_samples:
+        raise ValueError(f"expected one object id per sample row ({result.num_samples}), "
+                         f"got {len(objects)}")
+    of_sample = dict(zip((str(s) for s in smp["sample_id"]), objects, strict=True))
+    cmd_object = np.asarray([of_sample[str(s)] for s in cmd["sample_id"]], dtype=object)
+    keys = sorted({(str(c), str(o)) for c, o in zip(smp["category"], objects, strict=True)})
+    out = []
+    for category, obj in keys:
+        g = np.flatnonzero((smp["category"] == category) & (objects == obj))
+        at = (cmd["category"] == category) & (cmd_object == obj)
+        row: dict = {"category": category, "object_id": obj, "samples": int(len(g)),
+                     "commands": int(at.sum())}
+        for key, (_label, types, field, scale) in BY_OBJECT_ROWS.items():
+            r = at & np.isin(np.asarray(cmd["joint_type"]).astype(str), types)
+            row[key] = _mean(np.asarray(cmd[field]).astype(np.float64)[r] * scale)
+        row["mAP_pct"] = 100.0 * _mean(smp["shape_ap"][g])
+        out.append(row)
+    return {"objects": out}
+
+
+def render_by_object(table: dict) -> str:
+    """:func:`by_object`'s table in Markdown (``-``: no command of that kind)."""
+    head = ["category", "object", "samples", "commands",
+            *(label for label, *_ in BY_OBJECT_ROWS.values()), "mAP (%)"]
+    digits = {"axis_position_D": 3, "motion_prismatic_D": 3, "joint_type_accuracy_pct": 1,
+              "mAP_pct": 1}
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in table["objects"]:
+        cells = [row["category"], row["object_id"], str(row["samples"]), str(row["commands"])]
+        for key in (*BY_OBJECT_ROWS, "mAP_pct"):
+            v = row[key]
+            cells.append("-" if v is None else f"{v:.{digits.get(key, 2)}f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def penalised_counts(result: EvaluationResult) -> dict[str, dict[str, int]]:
     """Per category: samples, penalised samples (any penalty), unanswered samples."""
     smp = result.sample_rows

@@ -109,8 +109,9 @@ class VotedJoint:
 
 def select_voters(heat: np.ndarray, candidates: np.ndarray, threshold: float,
                   min_points: int) -> np.ndarray:
-    """Candidates whose predicted heat exceeds ``threshold``; at least the ``min_points``
-    hottest candidates (ties by index) so that a joint is always voted."""
+    """Candidates whose score ``heat`` (the predicted heat, or an association probability)
+    exceeds ``threshold``; at least the ``min_points`` highest-scoring candidates (ties by
+    index) so that a joint is always voted."""
     cand = np.asarray(candidates, np.int64)
     if len(cand) == 0:
         return cand

@@ -3,9 +3,10 @@
 Cart's pipeline (Seg-Net segmentation and part localisation, PointNet++ features, the
 command-aware motion head voted over the commanded part), except that the joint type, axis
 and pivot are voted by the points *near the joint* rather than by the part's points: the
-network learns ANCSH's point-joint association (heatmap of the distance to the joint, unit
-vector to it, per-point joint axis and type), and the joint of a commanded part is voted by the
-points around that part whose predicted heat exceeds a threshold. No TTSA.
+network learns ANCSH's point-joint association (which points are associated with a joint, the
+heatmap of their distance to it, the unit vector to it, per-point joint axis and type), and the
+joint of a commanded part is voted by the points around that part that the network labels
+associated. No TTSA.
 """
 
 from __future__ import annotations
@@ -34,13 +35,13 @@ from cartbench.predictions.writer import CommandPrediction
 from cartbench.predictor import InputSample, SamplePredictionOut
 
 #: State Difference's recipes (same networks and steps) plus the association settings:
-#: heatmap radius ``assoc_radius`` (D), voting threshold on the predicted heat, and the fewest
-#: voters (the hottest candidates are taken when too few pass the threshold).
+#: heatmap radius ``assoc_radius`` (D), the association probability above which a point votes,
+#: and the fewest voters (the most probably associated candidates are taken when too few pass).
 RECIPES: dict[str, dict] = {
-    name: {**r, "assoc_radius": 0.1, "heat_threshold": 0.3, "min_voters": 16}
+    name: {**r, "assoc_radius": 0.1, "assoc_threshold": 0.5, "min_voters": 16}
     for name, r in SD_RECIPES.items()
 }
-TUNABLE = (*SD_TUNABLE, "assoc_radius", "heat_threshold", "min_voters")
+TUNABLE = (*SD_TUNABLE, "assoc_radius", "assoc_threshold", "min_voters")
 
 
 class AssociatedPointsMethod(SegNetMethod):
@@ -108,6 +109,7 @@ class AssociatedPointsMethod(SegNetMethod):
         unit = out.unit.cpu().double().numpy()
         axis = out.axis.cpu().double().numpy()
         p_pri = torch.sigmoid(out.type_logit).cpu().double().numpy()
+        p_assoc = torch.sigmoid(out.assoc_logit).cpu().double().numpy()
         motion = out.motion.cpu().double().numpy()
         r = float(self.cfg["assoc_radius"])
         results = []
@@ -117,8 +119,9 @@ class AssociatedPointsMethod(SegNetMethod):
             commands = []
             for k, c in enumerate(s.commands):
                 idx = seg.part_points(p, c.point_index)
-                voters = select_voters(heat[i], self.candidates(p, idx, seg.clusters.labels),
-                                       float(self.cfg["heat_threshold"]),
+                voters = select_voters(p_assoc[i],
+                                       self.candidates(p, idx, seg.clusters.labels),
+                                       float(self.cfg["assoc_threshold"]),
                                        int(self.cfg["min_voters"]))
                 j = vote_joint(p, heat[i], unit[i], axis[i], p_pri[i], voters, r)
                 commands.append(CommandPrediction(j.joint_type, j.axis, j.pivot,

@@ -1,9 +1,11 @@
 """Associated Points' network: Cart's PointNet++ and command-aware motion head, with ANCSH's
 point-joint association heads in place of Cart's part-level joint heads (Cart Sec. 5.1).
 
-Per point of a cloud (B, N, 3): ``heat`` (B, N) in [0, 1], unit ``unit`` (B, N, 3) towards the
-foot on the associated (revolute) joint axis, unit ``axis`` (B, N, 3) the associated joint's
-opening-positive axis, ``type_logit`` (B, N) (> 0: prismatic); per command (B, C) and point:
+Per point of a cloud (B, N, 3): ``assoc_logit`` (B, N) (> 0: within the association radius of
+a joint, ANCSH's joint-association class with the joints merged), ``heat`` (B, N) in [0, 1],
+unit ``unit`` (B, N, 3) towards the foot on the associated (revolute) joint axis, unit ``axis``
+(B, N, 3) the associated joint's opening-positive axis, ``type_logit`` (B, N) (> 0:
+prismatic); per command (B, C) and point:
 ``motion`` (B, C, N), Cart's signed motion head on the command-fused feature (rad or D).
 Sample frame, lengths in D.
 """
@@ -30,6 +32,7 @@ class AssocOutput:
     unit: torch.Tensor
     axis: torch.Tensor
     type_logit: torch.Tensor
+    assoc_logit: torch.Tensor
     motion: torch.Tensor
 
 
@@ -44,6 +47,7 @@ class AssociatedPointsNet(nn.Module):
         self.unit_head = head(c, w, 3)
         self.axis_head = head(c, w, 3)
         self.type_head = head(c, w, 1)
+        self.assoc_head = head(c, w, 1)
         self.motion_head = head(c + cfg.command_width, w, 1)
 
     def forward(self, points: torch.Tensor, target_node: torch.Tensor) -> AssocOutput:
@@ -57,6 +61,7 @@ class AssociatedPointsNet(nn.Module):
             F.normalize(self.unit_head(f), dim=-1, eps=1e-6),
             F.normalize(self.axis_head(f), dim=-1, eps=1e-6),
             self.type_head(f).squeeze(-1),
+            self.assoc_head(f).squeeze(-1),
             self.motion_head(fused).squeeze(-1),
         )
 
@@ -86,12 +91,16 @@ def _mean(v: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
 
 def association_loss(heat: torch.Tensor, unit: torch.Tensor, axis: torch.Tensor,
                      type_logit: torch.Tensor, t_heat: torch.Tensor, t_unit: torch.Tensor,
-                     t_axis: torch.Tensor, t_type: torch.Tensor) -> dict[str, torch.Tensor]:
-    """ANCSH's association terms: heatmap L1 (over all points plus over the associated ones,
-    which are few), unit-vector and axis angle (arccos) and type BCE over associated points."""
+                     t_axis: torch.Tensor, t_type: torch.Tensor, *,
+                     heat_on_all_points: bool = True) -> dict[str, torch.Tensor]:
+    """ANCSH's association terms: heatmap L1 over the associated points (plus, with
+    ``heat_on_all_points``, over all points, whose heat then selects the voters), unit-vector
+    and axis angle (arccos) and type BCE over associated points."""
     assoc = t_type >= 0
     rev = assoc & (t_type == 0)
-    l_heat = (heat - t_heat).abs().mean() + _mean((heat - t_heat).abs(), assoc)
+    l_heat = _mean((heat - t_heat).abs(), assoc)
+    if heat_on_all_points:
+        l_heat = l_heat + (heat - t_heat).abs().mean()
     l_unit = _mean(safe_arccos((unit * t_unit).sum(-1)), rev & (t_heat < 0.999))
     l_axis = _mean(safe_arccos((axis * t_axis).sum(-1)), assoc)
     l_type = _mean(F.binary_cross_entropy_with_logits(
@@ -100,16 +109,33 @@ def association_loss(heat: torch.Tensor, unit: torch.Tensor, axis: torch.Tensor,
             "total": l_heat + l_unit + l_axis + l_type}
 
 
+def soft_iou_loss(logit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """ANCSH's soft-IoU loss of a two-class (associated / not) point labelling: 1 - IoU of the
+    predicted probabilities with the 0/1 ``target``, per cloud and class, averaged. ``logit``
+    and ``target`` (B, N)."""
+    p = torch.sigmoid(logit)
+    probs = torch.stack([p, 1.0 - p], dim=-1)
+    onehot = torch.stack([target, 1.0 - target], dim=-1)
+    inter = (probs * onehot).sum(1)
+    union = probs.sum(1) + onehot.sum(1) - inter
+    return (1.0 - inter / (union + 1e-10)).mean()
+
+
 def ap_loss(net: AssociatedPointsNet, batch: Batch, device: str = "cpu"
             ) -> dict[str, torch.Tensor]:
+    """Association terms (heat on the associated points only, as ANCSH), the association
+    labelling's soft IoU, and the command's motion L1 over the commanded part's points."""
     pts = batch.tensor("points", device)
     out = net(pts, batch.tensor("cmd_node", device))
+    t_type = torch.from_numpy(batch.extra["assoc_type"]).to(device)
     terms = association_loss(
         out.heat, out.unit, out.axis, out.type_logit,
         torch.from_numpy(batch.extra["heat"]).to(device),
         torch.from_numpy(batch.extra["unit_vec"]).to(device),
         torch.from_numpy(batch.extra["axis_vec"]).to(device),
-        torch.from_numpy(batch.extra["assoc_type"]).to(device))
+        t_type, heat_on_all_points=False)
+    terms["assoc"] = soft_iou_loss(out.assoc_logit, (t_type >= 0).to(out.assoc_logit.dtype))
+    terms["total"] = terms["total"] + terms["assoc"]
     part = torch.from_numpy(batch.part).to(device).unsqueeze(1)
     cmd_part = batch.tensor("cmd_part", device).unsqueeze(-1)
     mask = (part == cmd_part) & batch.tensor("cmd_mask", device).unsqueeze(-1)

@@ -18,6 +18,7 @@ from baselines.associated_points.model import (
     AssociatedPointsNet,
     add_association_targets,
     ap_loss,
+    association_loss,
 )
 from baselines.cart.config import recipe as cart_recipe
 from baselines.common.train_data import TrainData
@@ -82,7 +83,22 @@ def test_association_loss_falls_when_overfitting(tiny_split):
     assert (batch.extra["heat"] > 0).any()
     net = AssociatedPointsNet(cart_recipe("tiny").artnet, data.K)
     res = overfit(net.parameters(), batch, lambda b: ap_loss(net, b))
-    assert_losses_fall(res, ("heat", "motion"))
+    assert_losses_fall(res, ("heat", "assoc", "motion"))
+
+
+def test_heat_loss_over_associated_points_only_ignores_the_others():
+    # Points 0-1 associated (revolute), 2-3 not: with heat_on_all_points=False the heat of
+    # points 2-3 does not enter the loss; with it, their L1 is added as a mean over all points.
+    t_heat = torch.tensor([[0.9, 0.4, 0.0, 0.0]])
+    t_type = torch.tensor([[0, 0, -1, -1]])
+    unit = axis = torch.tensor([[[1.0, 0.0, 0.0]] * 4])
+    zero = torch.zeros(1, 4)
+    heat = torch.tensor([[0.7, 0.4, 0.9, 0.1]])
+    only = association_loss(heat, unit, axis, zero, t_heat, unit, axis, t_type,
+                            heat_on_all_points=False)
+    assert abs(float(only["heat"]) - 0.1) < 1e-6  # (0.2 + 0.0) / 2
+    both = association_loss(heat, unit, axis, zero, t_heat, unit, axis, t_type)
+    assert abs(float(both["heat"]) - (0.1 + 1.2 / 4)) < 1e-6
 
 
 def test_train_shares_a_segnet_and_predicts_a_valid_file(tiny_split, tmp_path):

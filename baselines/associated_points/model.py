@@ -109,22 +109,11 @@ def association_loss(heat: torch.Tensor, unit: torch.Tensor, axis: torch.Tensor,
             "total": l_heat + l_unit + l_axis + l_type}
 
 
-def soft_iou_loss(logit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """ANCSH's soft-IoU loss of a two-class (associated / not) point labelling: 1 - IoU of the
-    predicted probabilities with the 0/1 ``target``, per cloud and class, averaged. ``logit``
-    and ``target`` (B, N)."""
-    p = torch.sigmoid(logit)
-    probs = torch.stack([p, 1.0 - p], dim=-1)
-    onehot = torch.stack([target, 1.0 - target], dim=-1)
-    inter = (probs * onehot).sum(1)
-    union = probs.sum(1) + onehot.sum(1) - inter
-    return (1.0 - inter / (union + 1e-10)).mean()
-
-
 def ap_loss(net: AssociatedPointsNet, batch: Batch, device: str = "cpu"
             ) -> dict[str, torch.Tensor]:
     """Association terms (heat on the associated points only, as ANCSH), the association
-    labelling's soft IoU, and the command's motion L1 over the commanded part's points."""
+    labelling's cross-entropy over all points, and the command's motion L1 over the commanded
+    part's points."""
     pts = batch.tensor("points", device)
     out = net(pts, batch.tensor("cmd_node", device))
     t_type = torch.from_numpy(batch.extra["assoc_type"]).to(device)
@@ -134,7 +123,8 @@ def ap_loss(net: AssociatedPointsNet, batch: Batch, device: str = "cpu"
         torch.from_numpy(batch.extra["unit_vec"]).to(device),
         torch.from_numpy(batch.extra["axis_vec"]).to(device),
         t_type, heat_on_all_points=False)
-    terms["assoc"] = soft_iou_loss(out.assoc_logit, (t_type >= 0).to(out.assoc_logit.dtype))
+    terms["assoc"] = F.binary_cross_entropy_with_logits(
+        out.assoc_logit, (t_type >= 0).to(out.assoc_logit.dtype))
     terms["total"] = terms["total"] + terms["assoc"]
     part = torch.from_numpy(batch.part).to(device).unsqueeze(1)
     cmd_part = batch.tensor("cmd_part", device).unsqueeze(-1)

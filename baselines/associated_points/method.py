@@ -35,13 +35,15 @@ from cartbench.predictions.writer import CommandPrediction
 from cartbench.predictor import InputSample, SamplePredictionOut
 
 #: State Difference's recipes (same networks and steps) plus the association settings:
-#: heatmap radius ``assoc_radius`` (D), the association probability above which a point votes,
+#: heatmap radius ``assoc_radius`` (D), how far from the commanded part candidate voters are
+#: looked for (``candidate_radius``, D), the association probability above which a point votes,
 #: and the fewest voters (the most probably associated candidates are taken when too few pass).
 RECIPES: dict[str, dict] = {
-    name: {**r, "assoc_radius": 0.1, "assoc_threshold": 0.5, "min_voters": 16}
+    name: {**r, "assoc_radius": 0.1, "candidate_radius": 0.4, "assoc_threshold": 0.5,
+           "min_voters": 16}
     for name, r in SD_RECIPES.items()
 }
-TUNABLE = (*SD_TUNABLE, "assoc_radius", "assoc_threshold", "min_voters")
+TUNABLE = (*SD_TUNABLE, "assoc_radius", "candidate_radius", "assoc_threshold", "min_voters")
 
 
 class AssociatedPointsMethod(SegNetMethod):
@@ -84,12 +86,12 @@ class AssociatedPointsMethod(SegNetMethod):
     # ---- prediction -----------------------------------------------------------------------
     def candidates(self, points: np.ndarray, part_idx: np.ndarray,
                    labels: np.ndarray) -> np.ndarray:
-        """The part's points and the points within ``assoc_radius`` of them that belong to no
+        """The part's points and the points within ``candidate_radius`` of them that belong to no
         other predicted part (another part's points sit at that part's own joint)."""
         d, _ = cKDTree(points[part_idx]).query(points)
         own = np.zeros(len(points), bool)
         own[part_idx] = True
-        return np.flatnonzero((d <= float(self.cfg["assoc_radius"])) & (own | (labels == 0)))
+        return np.flatnonzero((d <= float(self.cfg["candidate_radius"])) & (own | (labels == 0)))
 
     @torch.no_grad()
     def predict_batch(self, samples: Sequence[InputSample]) -> list[SamplePredictionOut]:

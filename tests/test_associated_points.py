@@ -142,3 +142,25 @@ def test_vote_leaves_out_voters_near_a_joint_of_the_other_type():
     expected = feet.mean(0)
     expected[2] = 0.0  # moved along the (vertical) axis to the point nearest the origin
     np.testing.assert_allclose(j.pivot, expected, atol=1e-12)
+
+
+def test_voters_are_looked_for_near_the_part_first_then_farther():
+    from baselines.associated_points.method import AssociatedPointsMethod
+
+    m = AssociatedPointsMethod({"recipe": "tiny", "min_voters": 4})
+    assert m.cfg["assoc_radius"] == 0.1 and m.cfg["candidate_radius"] == 0.4
+    # The part: 10 points on a line at x = 0..0.09. Static points (label 0): 4 associated ones
+    # 0.05 from the part (near) and 4 associated ones 0.3 from it (far); 2 unassociated near.
+    part = np.c_[np.linspace(0, 0.09, 10), np.zeros(10), np.zeros(10)]
+    near = np.c_[np.full(6, 0.14), np.linspace(0, 0.05, 6), np.zeros(6)]
+    far = np.c_[np.full(4, 0.39), np.linspace(0, 0.03, 4), np.zeros(4)]
+    pts = np.r_[part, near, far]
+    labels = np.r_[np.ones(10, int), np.zeros(10, int)]
+    idx = np.arange(10)
+    p_assoc = np.r_[np.zeros(10), np.full(4, 0.9), np.full(2, 0.1), np.full(4, 0.9)]
+    # Four associated near points are enough: the far ones do not vote.
+    np.testing.assert_array_equal(m.voters(pts, idx, labels, p_assoc), np.arange(10, 14))
+    # With only two near, the search widens to 0.4 D and takes the far ones too.
+    p_assoc[12:14] = 0.1
+    np.testing.assert_array_equal(m.voters(pts, idx, labels, p_assoc),
+                                  [10, 11, 16, 17, 18, 19])

@@ -84,14 +84,27 @@ class AssociatedPointsMethod(SegNetMethod):
         load_weights(self._build(int(extra["K"])), weights["net"], "association", str(path))
 
     # ---- prediction -----------------------------------------------------------------------
-    def candidates(self, points: np.ndarray, part_idx: np.ndarray,
-                   labels: np.ndarray) -> np.ndarray:
-        """The part's points and the points within ``candidate_radius`` of them that belong to no
+    def candidates(self, points: np.ndarray, part_idx: np.ndarray, labels: np.ndarray,
+                   radius: float) -> np.ndarray:
+        """The part's points and the points within ``radius`` (D) of them that belong to no
         other predicted part (another part's points sit at that part's own joint)."""
         d, _ = cKDTree(points[part_idx]).query(points)
         own = np.zeros(len(points), bool)
         own[part_idx] = True
-        return np.flatnonzero((d <= float(self.cfg["candidate_radius"])) & (own | (labels == 0)))
+        return np.flatnonzero((d <= radius) & (own | (labels == 0)))
+
+    def voters(self, points: np.ndarray, part_idx: np.ndarray, labels: np.ndarray,
+               p_assoc: np.ndarray) -> np.ndarray:
+        """The candidates labelled associated, looked for within ``assoc_radius`` of the part
+        first and within ``candidate_radius`` when fewer than ``min_voters`` are there (a
+        hinge whose observed points on the moving part lie farther away); at least the
+        ``min_voters`` most probably associated of the last candidates looked at."""
+        threshold, fewest = float(self.cfg["assoc_threshold"]), int(self.cfg["min_voters"])
+        near = self.candidates(points, part_idx, labels, float(self.cfg["assoc_radius"]))
+        if int((p_assoc[near] > threshold).sum()) >= fewest:
+            return near[p_assoc[near] > threshold]
+        wide = self.candidates(points, part_idx, labels, float(self.cfg["candidate_radius"]))
+        return select_voters(p_assoc, wide, threshold, fewest)
 
     @torch.no_grad()
     def predict_batch(self, samples: Sequence[InputSample]) -> list[SamplePredictionOut]:
@@ -121,10 +134,7 @@ class AssociatedPointsMethod(SegNetMethod):
             commands = []
             for k, c in enumerate(s.commands):
                 idx = seg.part_points(p, c.point_index)
-                voters = select_voters(p_assoc[i],
-                                       self.candidates(p, idx, seg.clusters.labels),
-                                       float(self.cfg["assoc_threshold"]),
-                                       int(self.cfg["min_voters"]))
+                voters = self.voters(p, idx, seg.clusters.labels, p_assoc[i])
                 j = vote_joint(p, heat[i], unit[i], axis[i], p_pri[i], voters, r)
                 commands.append(CommandPrediction(j.joint_type, j.axis, j.pivot,
                                                   float(np.median(motion[i, k, idx]))))

@@ -3,6 +3,8 @@ losses, Seg-Net sharing and a prediction file from a tiny training run."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -164,3 +166,18 @@ def test_voters_are_looked_for_near_the_part_first_then_farther():
     p_assoc[12:14] = 0.1
     np.testing.assert_array_equal(m.voters(pts, idx, labels, p_assoc),
                                   [10, 11, 16, 17, 18, 19])
+
+
+@pytest.mark.parametrize("setting, value, expected", [
+    ("candidate_radius", 0.05, "candidate_radius >= assoc_radius"),
+    ("candidate_radius", "far", "candidate_radius to be a finite number"),
+    ("assoc_radius", 0.0, "assoc_radius > 0"),
+    ("assoc_threshold", 1.5, "assoc_threshold in [0, 1)"),
+    ("min_voters", 0, "min_voters to be an integer >= 1"),
+])
+def test_vote_settings_out_of_range_are_refused(setting, value, expected):
+    from baselines.associated_points.method import AssociatedPointsMethod
+    from cartbench.errors import CartbenchError
+
+    with pytest.raises(CartbenchError, match=re.escape(expected)):
+        AssociatedPointsMethod({"recipe": "tiny", setting: value})

@@ -55,7 +55,34 @@ class AssociatedPointsMethod(SegNetMethod):
 
     def __init__(self, config: dict | None = None) -> None:
         super().__init__(config)
+        self._check_vote_settings()
         self.net: AssociatedPointsNet | None = None
+
+    def _check_vote_settings(self) -> None:
+        """Refuse vote settings out of range, naming the setting, what was expected and what
+        came."""
+        cfg = self.cfg
+
+        def number(key: str) -> float:
+            v = cfg[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise CartbenchError(f"method {self.name!r}: expected {key} to be a finite "
+                                     f"number, got {v!r}")
+            return float(v)
+
+        r, wide, thr = number("assoc_radius"), number("candidate_radius"), number("assoc_threshold")
+        if not r > 0:
+            raise CartbenchError(f"method {self.name!r}: expected assoc_radius > 0 (D), got {r}")
+        if wide < r:
+            raise CartbenchError(f"method {self.name!r}: expected candidate_radius >= "
+                                 f"assoc_radius ({r} D), got {wide}")
+        if not 0.0 <= thr < 1.0:
+            raise CartbenchError(f"method {self.name!r}: expected assoc_threshold in [0, 1), "
+                                 f"got {thr}")
+        v = cfg["min_voters"]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise CartbenchError(f"method {self.name!r}: expected min_voters to be an integer "
+                                 f">= 1, got {v!r}")
 
     def _build(self, K: int) -> AssociatedPointsNet:
         if self.net is None or int(K) != self.net.K:
@@ -84,26 +111,23 @@ class AssociatedPointsMethod(SegNetMethod):
         load_weights(self._build(int(extra["K"])), weights["net"], "association", str(path))
 
     # ---- prediction -----------------------------------------------------------------------
-    def candidates(self, points: np.ndarray, part_idx: np.ndarray, labels: np.ndarray,
-                   radius: float) -> np.ndarray:
-        """The part's points and the points within ``radius`` (D) of them that belong to no
-        other predicted part (another part's points sit at that part's own joint)."""
-        d, _ = cKDTree(points[part_idx]).query(points)
-        own = np.zeros(len(points), bool)
-        own[part_idx] = True
-        return np.flatnonzero((d <= radius) & (own | (labels == 0)))
-
     def voters(self, points: np.ndarray, part_idx: np.ndarray, labels: np.ndarray,
                p_assoc: np.ndarray) -> np.ndarray:
-        """The candidates labelled associated, looked for within ``assoc_radius`` of the part
-        first and within ``candidate_radius`` when fewer than ``min_voters`` are there (a
-        hinge whose observed points on the moving part lie farther away); at least the
-        ``min_voters`` most probably associated of the last candidates looked at."""
+        """The points labelled associated (``p_assoc`` above ``assoc_threshold``) among the
+        candidates: the part's points and the points near them that belong to no other
+        predicted part (another part's points sit at that part's own joint). Looked for within
+        ``assoc_radius`` (D) of the part first, and within ``candidate_radius`` when fewer than
+        ``min_voters`` are there (a hinge whose observed points on the moving part lie farther
+        away); then at least the ``min_voters`` most probably associated candidates vote."""
         threshold, fewest = float(self.cfg["assoc_threshold"]), int(self.cfg["min_voters"])
-        near = self.candidates(points, part_idx, labels, float(self.cfg["assoc_radius"]))
-        if int((p_assoc[near] > threshold).sum()) >= fewest:
-            return near[p_assoc[near] > threshold]
-        wide = self.candidates(points, part_idx, labels, float(self.cfg["candidate_radius"]))
+        d, _ = cKDTree(points[part_idx]).query(points)
+        eligible = labels == 0
+        eligible[part_idx] = True
+        near = np.flatnonzero(eligible & (d <= float(self.cfg["assoc_radius"])))
+        keep = near[p_assoc[near] > threshold]
+        if len(keep) >= fewest:
+            return keep
+        wide = np.flatnonzero(eligible & (d <= float(self.cfg["candidate_radius"])))
         return select_voters(p_assoc, wide, threshold, fewest)
 
     @torch.no_grad()
